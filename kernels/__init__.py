@@ -1,0 +1,1 @@
+"""Warp kernels around the physics: PD control, observations, history, commands, resets."""

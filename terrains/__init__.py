@@ -1,0 +1,1 @@
+"""Heightfield terrain generation, curriculum and USD scene export."""
