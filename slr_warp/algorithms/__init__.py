@@ -1,0 +1,1 @@
+"""PPO and the representation-learning modules that plug into it."""

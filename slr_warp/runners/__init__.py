@@ -1,0 +1,1 @@
+"""Training runners: collect, update, log, checkpoint."""
