@@ -1,0 +1,69 @@
+"""Velocity commands: per-env resampling on a timer and the heading controller.
+
+A command is (vx [m/s], vy [m/s], yaw rate [rad/s]) in the base frame. It is resampled when an
+env's episode step is a multiple of the resample interval (step 0 included, so every reset draws a
+new command). In heading mode a target heading is drawn instead of a yaw rate, and the yaw-rate
+command tracks it each step: ``clip(gain * wrap(heading - yaw), -limit, limit)``.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+
+@wp.func
+def wrap_to_pi(angle: float) -> float:
+    """Angle wrapped into [-pi, pi)."""
+    return angle - 2.0 * wp.pi * wp.floor((angle + wp.pi) / (2.0 * wp.pi))
+
+
+@wp.func
+def yaw_of(q: wp.quat) -> float:
+    """Yaw angle [rad] of the body x axis projected on the world xy plane."""
+    fwd = wp.quat_rotate(q, wp.vec3(1.0, 0.0, 0.0))
+    return wp.atan2(fwd[1], fwd[0])
+
+
+@wp.kernel
+def command_kernel(
+    base_quat: wp.array[wp.quat],
+    episode_step: wp.array[wp.int32],
+    resample_interval: int,
+    lin_vel_x: wp.vec2,
+    lin_vel_y: wp.vec2,
+    ang_vel_yaw: wp.vec2,
+    heading_range: wp.vec2,
+    heading_mode: int,
+    heading_gain: float,
+    yaw_rate_limit: float,
+    min_lin_vel_norm: float,
+    seed: int,
+    step_counter: wp.array[int],
+    env_mask: wp.array[wp.int32],
+    only_masked: int,
+    # outputs
+    commands: wp.array[wp.vec3],
+    heading_target: wp.array[float],
+):
+    """Resample due commands and update the heading-mode yaw rate; launch dim num_envs.
+
+    With ``only_masked`` set, envs with ``env_mask[env] == 0`` are left untouched.
+    """
+    env = wp.tid()
+    if only_masked != 0 and env_mask[env] == 0:
+        return
+    cmd = commands[env]
+    if episode_step[env] % resample_interval == 0:
+        rng = wp.rand_init(seed, (step_counter[0] * commands.shape[0] + env) * 4 + 1)
+        vx = wp.randf(rng, lin_vel_x[0], lin_vel_x[1])
+        vy = wp.randf(rng, lin_vel_y[0], lin_vel_y[1])
+        wz = wp.randf(rng, ang_vel_yaw[0], ang_vel_yaw[1])
+        heading_target[env] = wp.randf(rng, heading_range[0], heading_range[1])
+        if wp.sqrt(vx * vx + vy * vy) < min_lin_vel_norm:
+            vx = 0.0
+            vy = 0.0
+        cmd = wp.vec3(vx, vy, wz)
+    if heading_mode != 0:
+        err = wrap_to_pi(heading_target[env] - yaw_of(base_quat[env]))
+        cmd = wp.vec3(cmd[0], cmd[1], wp.clamp(heading_gain * err, -yaw_rate_limit, yaw_rate_limit))
+    commands[env] = cmd

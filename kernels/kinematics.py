@@ -1,0 +1,73 @@
+"""Per-env joint and foot kinematics read from Newton's state arrays."""
+
+from __future__ import annotations
+
+import warp as wp
+
+
+@wp.kernel
+def joint_state_kernel(
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    coord_stride: int,
+    dof_stride: int,
+    # outputs
+    joint_pos: wp.array2d[float],
+    joint_vel: wp.array2d[float],
+):
+    """Actuated joint positions [rad] and velocities [rad/s] as (N, 12); launch dim (N, 12)."""
+    env, j = wp.tid()
+    joint_pos[env, j] = joint_q[env * coord_stride + 7 + j]
+    joint_vel[env, j] = joint_qd[env * dof_stride + 6 + j]
+
+
+@wp.kernel
+def foot_state_kernel(
+    body_q: wp.array[wp.transform],
+    body_qd: wp.array[wp.spatial_vector],
+    body_com: wp.array[wp.vec3],
+    foot_bodies: wp.array[int],
+    body_stride: int,
+    base_body: int,
+    foot_offset: wp.vec3,
+    # outputs
+    foot_pos_w: wp.array2d[wp.vec3],
+    foot_pos_b: wp.array2d[wp.vec3],
+    foot_vel_b: wp.array2d[wp.vec3],
+):
+    """Foot-centre positions and velocities; launch dim (N, 4).
+
+    ``foot_bodies`` (4) are the per-world indices of the bodies carrying the foot spheres, which sit
+    at ``foot_offset`` [m] in those bodies' frames. Newton's ``body_qd`` holds the COM linear
+    velocity and the angular velocity in the world frame, so the foot velocity is
+    ``v_com + w x (p_foot - p_com)``. ``foot_pos_b``/``foot_vel_b`` are relative to the base and
+    expressed in the base frame [m, m/s]; ``foot_pos_w`` is in the world frame [m].
+    """
+    env, f = wp.tid()
+    b = env * body_stride + foot_bodies[f]
+    base = env * body_stride + base_body
+    x = body_q[b]
+    p = wp.transform_point(x, foot_offset)
+    com = wp.transform_point(x, body_com[b])
+    twist = body_qd[b]
+    v = wp.spatial_top(twist) + wp.cross(wp.spatial_bottom(twist), p - com)
+    xb = body_q[base]
+    qb = wp.transform_get_rotation(xb)
+    pb = wp.transform_get_translation(xb)
+    base_twist = body_qd[base]
+    base_com = wp.transform_point(xb, body_com[base])
+    vb = wp.spatial_top(base_twist) + wp.cross(wp.spatial_bottom(base_twist), pb - base_com)
+    foot_pos_w[env, f] = p
+    foot_pos_b[env, f] = wp.quat_rotate_inv(qb, p - pb)
+    foot_vel_b[env, f] = wp.quat_rotate_inv(qb, v - vb)
+
+
+@wp.kernel
+def base_height_kernel(
+    base_pos: wp.array[wp.vec3],
+    # outputs
+    base_height: wp.array[float],
+):
+    """Base height [m] above a flat ground at z = 0; launch dim N."""
+    env = wp.tid()
+    base_height[env] = base_pos[env][2]

@@ -1,0 +1,144 @@
+"""Base-frame quantities, the 45-dim proprioceptive observation and its history buffer.
+
+Observation layout (``OBS_DIM = 45``): base angular velocity in the body frame (3, scaled),
+projected gravity (3), commands vx, vy, yaw rate (3, scaled), joint position minus default (12,
+scaled), joint velocity (12, scaled), previous action (12). Noise is uniform in scaled units.
+
+The history o^H holds the ``H`` most recent observations oldest to newest at a fixed address, so
+that a torch view of it never moves (CUDA graphs can capture a policy reading it). Each step shifts
+it by one row and writes the newest observation last; a reset env gets the current observation in
+every row.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+OBS_DIM = 45
+JOINT_COUNT = 12
+
+
+@wp.func
+def base_quat(joint_q: wp.array[float], start: int) -> wp.quat:
+    """Base orientation (x, y, z, w) from a free joint's coordinates starting at ``start``."""
+    return wp.normalize(wp.quat(joint_q[start + 3], joint_q[start + 4], joint_q[start + 5], joint_q[start + 6]))
+
+
+@wp.kernel
+def base_state_kernel(
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    coord_stride: int,
+    dof_stride: int,
+    # outputs
+    base_pos: wp.array[wp.vec3],
+    base_quat_out: wp.array[wp.quat],
+    base_lin_vel_b: wp.array[wp.vec3],
+    base_ang_vel_b: wp.array[wp.vec3],
+    projected_gravity: wp.array[wp.vec3],
+):
+    """Base position [m], orientation, body-frame velocities [m/s, rad/s], gravity direction.
+
+    Newton's free-joint velocity is (linear, angular) in the world frame; both are rotated into the
+    base frame here. Launch dim num_envs.
+    """
+    env = wp.tid()
+    c = env * coord_stride
+    d = env * dof_stride
+    q = base_quat(joint_q, c)
+    base_pos[env] = wp.vec3(joint_q[c + 0], joint_q[c + 1], joint_q[c + 2])
+    base_quat_out[env] = q
+    v_w = wp.vec3(joint_qd[d + 0], joint_qd[d + 1], joint_qd[d + 2])
+    w_w = wp.vec3(joint_qd[d + 3], joint_qd[d + 4], joint_qd[d + 5])
+    base_lin_vel_b[env] = wp.quat_rotate_inv(q, v_w)
+    base_ang_vel_b[env] = wp.quat_rotate_inv(q, w_w)
+    projected_gravity[env] = wp.quat_rotate_inv(q, wp.vec3(0.0, 0.0, -1.0))
+
+
+@wp.kernel
+def observation_kernel(
+    base_ang_vel_b: wp.array[wp.vec3],
+    projected_gravity: wp.array[wp.vec3],
+    commands: wp.array[wp.vec3],
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    default_joint_pos: wp.array[float],
+    last_actions: wp.array2d[float],
+    coord_stride: int,
+    dof_stride: int,
+    obs_scales: wp.array[float],
+    obs_noise: wp.array[float],
+    add_noise: int,
+    obs_clip: float,
+    seed: int,
+    step_counter: wp.array[int],
+    env_mask: wp.array[wp.int32],
+    only_masked: int,
+    # outputs
+    obs: wp.array2d[float],
+):
+    """Fill ``obs`` (num_envs, 45); launch dim (num_envs, 45).
+
+    ``obs_scales``/``obs_noise`` (45) hold the per-dimension scale and noise amplitude.
+    ``step_counter[0]`` decorrelates the noise from step to step without host involvement.
+    With ``only_masked`` set, envs with ``env_mask[env] == 0`` are left untouched.
+    """
+    env, k = wp.tid()
+    if only_masked != 0 and env_mask[env] == 0:
+        return
+    value = float(0.0)
+    if k < 3:
+        value = base_ang_vel_b[env][k]
+    elif k < 6:
+        value = projected_gravity[env][k - 3]
+    elif k < 9:
+        value = commands[env][k - 6]
+    elif k < 21:
+        j = k - 9
+        value = joint_q[env * coord_stride + 7 + j] - default_joint_pos[j]
+    elif k < 33:
+        j = k - 21
+        value = joint_qd[env * dof_stride + 6 + j]
+    else:
+        value = last_actions[env, k - 33]
+    out = value * obs_scales[k]
+    if add_noise != 0:
+        rng = wp.rand_init(seed, (step_counter[0] * obs.shape[0] + env) * OBS_DIM + k)
+        out = out + wp.randf(rng, -obs_noise[k], obs_noise[k])
+    obs[env, k] = wp.clamp(out, -obs_clip, obs_clip)
+
+
+@wp.kernel
+def history_push_kernel(
+    obs: wp.array2d[float],
+    fill: wp.array[wp.int32],
+    only_fill: int,
+    # outputs
+    history: wp.array3d[float],
+):
+    """Push ``obs`` (N, D) into ``history`` (N, H, D), oldest first; launch dim (N, D).
+
+    Envs with ``fill[env] != 0`` (just reset) get ``obs`` in all H rows; with ``only_fill`` set the
+    other envs are left untouched instead of shifted.
+    """
+    env, k = wp.tid()
+    if only_fill != 0 and fill[env] == 0:
+        return
+    h = history.shape[1]
+    o = obs[env, k]
+    if fill[env] != 0:
+        for t in range(h):
+            history[env, t, k] = o
+    else:
+        for t in range(h - 1):
+            history[env, t, k] = history[env, t + 1, k]
+        history[env, h - 1, k] = o
+
+
+@wp.kernel
+def advance_counter_kernel(
+    # outputs
+    counter: wp.array[int],
+):
+    """Increment a device-side step counter (captured in the step graph)."""
+    counter[0] = counter[0] + 1

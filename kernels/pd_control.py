@@ -1,0 +1,60 @@
+"""Joint-space PD control: actions to joint targets, targets to clipped joint torques.
+
+The policy outputs actions a (12 per env); the joint position target is ``q_default + scale * a``.
+Every physics substep the torque ``tau = s * (Kp (q_target - q) - Kd qdot)`` is clipped at the
+effort limit and written to Newton's ``control.joint_f`` (the solver does not clamp it). ``s`` is a
+per-joint motor-strength factor (1 without randomisation); Kp and Kd are per env and joint so that
+domain randomisation can scale them.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+
+@wp.kernel
+def actions_to_targets_kernel(
+    actions: wp.array2d[float],
+    default_joint_pos: wp.array[float],
+    action_scale: float,
+    action_clip: float,
+    # outputs
+    joint_targets: wp.array2d[float],
+):
+    """Joint targets [rad] from actions; launch dim (num_envs, joint_count)."""
+    env, j = wp.tid()
+    a = wp.clamp(actions[env, j], -action_clip, action_clip)
+    joint_targets[env, j] = default_joint_pos[j] + action_scale * a
+
+
+@wp.kernel
+def pd_torque_kernel(
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    joint_targets: wp.array2d[float],
+    kp: wp.array2d[float],
+    kd: wp.array2d[float],
+    motor_strength: wp.array2d[float],
+    effort_limit: wp.array[float],
+    coord_stride: int,
+    coord_offset: int,
+    dof_stride: int,
+    dof_offset: int,
+    # outputs
+    joint_f: wp.array[float],
+    joint_torques: wp.array2d[float],
+):
+    """Clipped PD torque [N m] per actuated joint; launch dim (num_envs, joint_count).
+
+    ``joint_q``/``joint_qd``/``joint_f`` are Newton's flat per-model arrays; world ``env`` owns
+    coordinates ``[env * coord_stride, (env + 1) * coord_stride)`` and the actuated joints start at
+    ``coord_offset`` (7 after a free joint) and ``dof_offset`` (6).
+    """
+    env, j = wp.tid()
+    q = joint_q[env * coord_stride + coord_offset + j]
+    qd = joint_qd[env * dof_stride + dof_offset + j]
+    tau = motor_strength[env, j] * (kp[env, j] * (joint_targets[env, j] - q) - kd[env, j] * qd)
+    limit = effort_limit[j]
+    tau = wp.clamp(tau, -limit, limit)
+    joint_f[env * dof_stride + dof_offset + j] = tau
+    joint_torques[env, j] = tau

@@ -1,0 +1,184 @@
+"""Episode bookkeeping: terminations, time-outs, diverged worlds and masked resets.
+
+A world ends its episode when the trunk touches the terrain (a MuJoCo-Warp contact involving one
+of the flagged trunk geoms), when the base tilts past a limit, or when its time runs out. A world
+whose state is not finite, or moves implausibly fast, is *diverged*: it is reset like any other
+and counted in ``diverged_count``, so a long run survives a numerical blow-up.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+
+@wp.kernel
+def trunk_contact_kernel(
+    contact_count: wp.array[int],
+    contact_geom: wp.array[wp.vec2i],
+    contact_world: wp.array[int],
+    contact_dist: wp.array[float],
+    trunk_geom: wp.array[wp.int32],
+    # outputs
+    trunk_contact: wp.array[wp.int32],
+):
+    """Flag worlds with a penetrating contact on a trunk geom; launch dim naconmax.
+
+    ``trunk_geom`` (ngeom) is 1 for MuJoCo geom ids of the trunk. ``trunk_contact`` must be zeroed
+    before the launch.
+    """
+    c = wp.tid()
+    if c >= contact_count[0]:
+        return
+    if contact_dist[c] > 0.0:
+        return
+    g = contact_geom[c]
+    hit = int(0)
+    if g[0] >= 0:
+        hit = hit + trunk_geom[g[0]]
+    if g[1] >= 0:
+        hit = hit + trunk_geom[g[1]]
+    if hit > 0:
+        w = contact_world[c]
+        if w >= 0 and w < trunk_contact.shape[0]:
+            trunk_contact[w] = 1
+
+
+@wp.kernel
+def termination_kernel(
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    coord_stride: int,
+    dof_stride: int,
+    projected_gravity: wp.array[wp.vec3],
+    trunk_contact: wp.array[wp.int32],
+    use_trunk_contact: int,
+    min_up_cos: float,
+    max_joint_speed: float,
+    max_base_speed: float,
+    max_episode_steps: int,
+    # outputs
+    episode_step: wp.array[wp.int32],
+    terminated: wp.array[wp.int32],
+    time_out: wp.array[wp.int32],
+    diverged: wp.array[wp.int32],
+    done: wp.array[wp.int32],
+    diverged_count: wp.array[int],
+):
+    """Advance the episode step and decide which worlds end now; launch dim num_envs.
+
+    ``min_up_cos`` is cos(max tilt): the episode ends when ``-g_z`` of the projected gravity drops
+    below it. ``done = terminated or time_out or diverged``.
+    """
+    env = wp.tid()
+    step = episode_step[env] + 1
+    episode_step[env] = step
+    bad = int(0)
+    for i in range(coord_stride):
+        x = joint_q[env * coord_stride + i]
+        if not wp.isfinite(x):
+            bad = 1
+    for i in range(dof_stride):
+        v = joint_qd[env * dof_stride + i]
+        limit = max_joint_speed
+        if i < 6:
+            limit = max_base_speed
+        if not wp.isfinite(v) or wp.abs(v) > limit:
+            bad = 1
+    term = int(0)
+    if use_trunk_contact != 0 and trunk_contact[env] != 0:
+        term = 1
+    if -projected_gravity[env][2] < min_up_cos:
+        term = 1
+    timeout = int(0)
+    if step >= max_episode_steps:
+        timeout = 1
+    if bad != 0:
+        wp.atomic_add(diverged_count, 0, 1)
+        term = 1
+    terminated[env] = term
+    time_out[env] = timeout
+    diverged[env] = bad
+    d = int(0)
+    if term != 0 or timeout != 0:
+        d = 1
+    done[env] = d
+
+
+@wp.kernel
+def reset_state_kernel(
+    done: wp.array[wp.int32],
+    spawn_origin: wp.array[wp.vec3],
+    default_joint_pos: wp.array[float],
+    spawn_height: float,
+    xy_offset: float,
+    randomize_yaw: int,
+    joint_pos_factor: wp.vec2,
+    base_lin_vel: float,
+    base_ang_vel: float,
+    coord_stride: int,
+    dof_stride: int,
+    seed: int,
+    step_counter: wp.array[int],
+    # outputs
+    joint_q: wp.array[float],
+    joint_qd: wp.array[float],
+    episode_step: wp.array[wp.int32],
+    world_mask: wp.array[wp.bool],
+):
+    """Write a fresh randomised initial state into the worlds with ``done != 0``; dim num_envs.
+
+    Base at ``spawn_origin + (U(-o, o), U(-o, o), spawn_height)`` with a uniform yaw; joints at the
+    default pose times U(joint_pos_factor); base velocities uniform in +/- the given bounds, joint
+    velocities zero. ``world_mask`` (num_envs + 1) marks the reset worlds for the solver's buffer
+    reset; its last entry (the global world) stays false.
+    """
+    env = wp.tid()
+    if done[env] == 0:
+        world_mask[env] = False
+        return
+    world_mask[env] = True
+    rng = wp.rand_init(seed, (step_counter[0] * done.shape[0] + env) * 4 + 2)
+    c = env * coord_stride
+    d = env * dof_stride
+    origin = spawn_origin[env]
+    joint_q[c + 0] = origin[0] + wp.randf(rng, -xy_offset, xy_offset)
+    joint_q[c + 1] = origin[1] + wp.randf(rng, -xy_offset, xy_offset)
+    joint_q[c + 2] = origin[2] + spawn_height
+    yaw = float(0.0)
+    if randomize_yaw != 0:
+        yaw = wp.randf(rng, -wp.pi, wp.pi)
+    q = wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), yaw)
+    joint_q[c + 3] = q[0]
+    joint_q[c + 4] = q[1]
+    joint_q[c + 5] = q[2]
+    joint_q[c + 6] = q[3]
+    for j in range(coord_stride - 7):
+        joint_q[c + 7 + j] = default_joint_pos[j] * wp.randf(rng, joint_pos_factor[0], joint_pos_factor[1])
+    for i in range(3):
+        joint_qd[d + i] = wp.randf(rng, -base_lin_vel, base_lin_vel)
+        joint_qd[d + 3 + i] = wp.randf(rng, -base_ang_vel, base_ang_vel)
+    for j in range(dof_stride - 6):
+        joint_qd[d + 6 + j] = 0.0
+    episode_step[env] = 0
+
+
+@wp.kernel
+def shift_actions_kernel(
+    actions: wp.array2d[float],
+    done: wp.array[wp.int32],
+    shift: int,
+    # outputs
+    actions_prev: wp.array2d[float],
+    actions_prev2: wp.array2d[float],
+):
+    """a_{t-2} <- a_{t-1} <- a_t, zeroed for worlds that were just reset; dim (num_envs, 12).
+
+    With ``shift == 0`` only the reset worlds are written (zeroed).
+    """
+    env, j = wp.tid()
+    if done[env] != 0:
+        actions_prev2[env, j] = 0.0
+        actions_prev[env, j] = 0.0
+    elif shift != 0:
+        actions_prev2[env, j] = actions_prev[env, j]
+        actions_prev[env, j] = actions[env, j]

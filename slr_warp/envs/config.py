@@ -1,0 +1,171 @@
+"""Configuration of the Go2 locomotion environment.
+
+Plain dataclasses with the paper's defaults (SLR, CoRL 2024, and the legged_gym conventions its
+released code uses), built by functions. Nothing here is changed behind the caller's back: a config
+that a function returns is the config that runs, and it is saved next to every checkpoint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+from slr_warp.envs.reward_config import RewardConfig, paper_rewards
+
+
+@dataclass
+class CommandConfig:
+    """Velocity commands (vx, vy, yaw rate), sampled per env.
+
+    Ranges are (min, max) in m/s and rad/s. In heading mode a heading is sampled instead of a yaw
+    rate and the yaw-rate command follows ``clip(heading_gain * wrap(heading - yaw), -1, 1)``.
+    """
+
+    resample_time_s: float = 10.0
+    lin_vel_x: tuple[float, float] = (-1.0, 1.0)
+    lin_vel_y: tuple[float, float] = (-1.0, 1.0)
+    ang_vel_yaw: tuple[float, float] = (-1.0, 1.0)
+    heading: tuple[float, float] = (-math.pi, math.pi)
+    heading_mode: bool = True
+    heading_gain: float = 0.5
+    yaw_rate_limit: float = 1.0
+    # Planar commands with a norm below this are set to zero (standing still is a task too).
+    min_lin_vel_norm: float = 0.2
+
+
+@dataclass
+class ObservationConfig:
+    """Scales and noise of the 45-dim proprioceptive observation o_t and its history o^H.
+
+    Layout: base angular velocity (3), projected gravity (3), commands (3), joint position minus
+    default (12), joint velocity (12), previous action (12). Noise is uniform in [-n, n] in scaled
+    units, added after scaling.
+    """
+
+    ang_vel_scale: float = 0.25
+    lin_vel_cmd_scale: float = 2.0
+    yaw_cmd_scale: float = 0.25
+    joint_pos_scale: float = 1.0
+    joint_vel_scale: float = 0.05
+    history_length: int = 10
+    clip: float = 100.0
+    add_noise: bool = True
+    noise_ang_vel: float = 0.2
+    noise_gravity: float = 0.05
+    noise_joint_pos: float = 0.01
+    noise_joint_vel: float = 0.075
+
+
+@dataclass
+class TerminationConfig:
+    """When an episode ends early.
+
+    ``base_contact``: a contact of the trunk (base or head geometry) with the terrain ends it.
+    ``max_tilt_rad``: a base tilt (angle between body z and world z) above this ends it.
+    Worlds with non-finite state or joint speeds above ``max_joint_speed`` (rad/s) are treated as
+    diverged: they are reset and counted, never allowed to stop a run.
+    """
+
+    base_contact: bool = True
+    max_tilt_rad: float = 1.0
+    max_joint_speed: float = 1000.0
+    max_base_speed: float = 100.0
+
+
+@dataclass
+class InitStateConfig:
+    """Initial state at reset."""
+
+    spawn_height: float = 0.42
+    # Uniform factor on the default joint positions (paper table A2: [0.5, 1.5]).
+    joint_pos_factor: tuple[float, float] = (0.5, 1.5)
+    randomize_yaw: bool = True
+    # Uniform xy offset around the spawn origin, metres.
+    xy_offset: float = 1.0
+    # Uniform base linear / angular velocity at reset, m/s and rad/s.
+    base_lin_vel: float = 0.5
+    base_ang_vel: float = 0.5
+
+
+@dataclass
+class SolverConfig:
+    """MuJoCo-Warp solver sizing and options (per world)."""
+
+    nconmax: int = 32
+    njmax: int = 160
+    iterations: int = 10
+    ls_iterations: int = 10
+    integrator: str = "implicitfast"
+    cone: str = "pyramidal"
+
+
+@dataclass
+class EnvConfig:
+    """Go2 environment: N worlds, 50 Hz policy, 200 Hz physics."""
+
+    num_envs: int = 4096
+    seed: int = 1
+    sim_dt: float = 0.005
+    decimation: int = 4
+    episode_length_s: float = 20.0
+    action_scale: float = 0.25
+    action_clip: float = 100.0
+    kp: float = 20.0
+    kd: float = 0.5
+    use_cuda_graph: bool = True
+    commands: CommandConfig = field(default_factory=CommandConfig)
+    observations: ObservationConfig = field(default_factory=ObservationConfig)
+    termination: TerminationConfig = field(default_factory=TerminationConfig)
+    init_state: InitStateConfig = field(default_factory=InitStateConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    rewards: RewardConfig = field(default_factory=paper_rewards)
+
+    @property
+    def policy_dt(self) -> float:
+        """Control period in seconds (sim_dt * decimation)."""
+        return self.sim_dt * self.decimation
+
+    @property
+    def max_episode_steps(self) -> int:
+        """Episode length in policy steps."""
+        return int(math.ceil(self.episode_length_s / self.policy_dt))
+
+
+def go2_env(num_envs: int = 4096, seed: int = 1) -> EnvConfig:
+    """The training environment with the paper's defaults."""
+    return EnvConfig(num_envs=num_envs, seed=seed)
+
+
+def go2_eval_env(cfg: EnvConfig) -> EnvConfig:
+    """An evaluation copy of ``cfg``: no observation noise, no initial-pose randomisation.
+
+    The observation layout is the same as in training (the encoder's input contract).
+    """
+    out = dataclasses.replace(
+        cfg,
+        observations=dataclasses.replace(cfg.observations, add_noise=False),
+        init_state=dataclasses.replace(
+            cfg.init_state, joint_pos_factor=(1.0, 1.0), xy_offset=0.0, base_lin_vel=0.0, base_ang_vel=0.0
+        ),
+    )
+    return out
+
+
+def validate(cfg: EnvConfig) -> None:
+    """Raise ValueError with a hint when ``cfg`` cannot run."""
+    if cfg.num_envs < 1:
+        raise ValueError(f"num_envs must be >= 1, got {cfg.num_envs}")
+    if cfg.sim_dt <= 0.0 or cfg.decimation < 1:
+        raise ValueError(f"sim_dt must be > 0 and decimation >= 1, got {cfg.sim_dt}, {cfg.decimation}")
+    if cfg.decimation % 2:
+        raise ValueError("decimation must be even: the state double-buffer swaps once per substep")
+    if cfg.observations.history_length < 1:
+        raise ValueError("observations.history_length must be >= 1")
+    for name in ("lin_vel_x", "lin_vel_y", "ang_vel_yaw", "heading"):
+        lo, hi = getattr(cfg.commands, name)
+        if lo > hi:
+            raise ValueError(f"commands.{name} range ({lo}, {hi}) has min > max")
+    lo, hi = cfg.init_state.joint_pos_factor
+    if lo > hi or lo < 0.0:
+        raise ValueError(f"init_state.joint_pos_factor ({lo}, {hi}) must satisfy 0 <= min <= max")

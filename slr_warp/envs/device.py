@@ -1,0 +1,48 @@
+"""Device selection with errors that say what to change."""
+
+from __future__ import annotations
+
+import warp as wp
+
+
+class DeviceError(RuntimeError):
+    """The requested device cannot be used."""
+
+
+def resolve_device(name: str) -> str:
+    """Return a Warp/torch device string ("cpu" or "cuda:N") for ``name``.
+
+    Raises DeviceError when CUDA is asked for on a machine without a usable GPU.
+    """
+    import torch
+
+    name = name.strip().lower()
+    if name == "cpu":
+        return "cpu"
+    if name == "cuda" or name.startswith("cuda:"):
+        if not wp.is_cuda_available() or not torch.cuda.is_available():
+            raise DeviceError(
+                f"--device {name} was requested but no CUDA GPU is usable here "
+                f"(warp sees CUDA: {wp.is_cuda_available()}, torch sees CUDA: {torch.cuda.is_available()}). "
+                "Run with --device cpu, or on a machine with an NVIDIA GPU and a CUDA build of torch."
+            )
+        index = 0 if name == "cuda" else int(name.split(":", 1)[1])
+        count = wp.get_cuda_device_count()
+        if index >= count:
+            raise DeviceError(f"--device {name}: only {count} CUDA device(s) present (cuda:0..cuda:{count - 1})")
+        return f"cuda:{index}"
+    raise DeviceError(f"unknown device '{name}': use 'cpu', 'cuda' or 'cuda:N'")
+
+
+def share_stream_with_torch(device: str) -> None:
+    """Make torch's current stream on ``device`` the same as Warp's stream.
+
+    Warp kernels, the captured step graph and torch ops then run in order on one stream, with no
+    synchronisation needed at the boundary (and no host sync). Warp's stream is not the legacy
+    default stream, so graphs can be captured on it. No-op on CPU.
+    """
+    if not device.startswith("cuda"):
+        return
+    import torch
+
+    torch.cuda.set_stream(wp.stream_to_torch(wp.get_stream(device)))

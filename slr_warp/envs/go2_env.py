@@ -1,0 +1,393 @@
+"""Batched Go2 locomotion environment on Newton (MuJoCo-Warp), all per-step work in Warp kernels.
+
+``env.step(actions)`` takes and returns torch tensors on the env's device that share memory with
+Warp arrays. One step = actions -> joint targets, ``decimation`` physics substeps each with a PD
+torque kernel, then base state, terminations, rewards, resets, commands and observations. With
+``use_cuda_graph`` the whole step is captured once and replayed (on CPU as well as CUDA).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+import warp as wp
+
+import newton
+from slr_warp.envs.config import EnvConfig, validate
+from slr_warp.envs.device import resolve_device, share_stream_with_torch
+from slr_warp.envs.scene import build_scene, trunk_geom_mask
+from slr_warp.kernels import commands as cmd_k
+from slr_warp.kernels import kinematics as kin_k
+from slr_warp.kernels import observations as obs_k
+from slr_warp.kernels import pd_control as pd_k
+from slr_warp.kernels import resets as reset_k
+from slr_warp.kernels.rewards import RewardComputer
+from slr_warp.robots import go2
+
+OBS_DIM = obs_k.OBS_DIM
+ACTION_DIM = go2.NUM_JOINTS
+
+
+def observation_scales(cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Per-dimension scale and noise amplitude (45 each) of o_t for ``cfg.observations``."""
+    o = cfg.observations
+    scales = np.concatenate([
+        np.full(3, o.ang_vel_scale),
+        np.ones(3),
+        [o.lin_vel_cmd_scale, o.lin_vel_cmd_scale, o.yaw_cmd_scale],
+        np.full(12, o.joint_pos_scale),
+        np.full(12, o.joint_vel_scale),
+        np.ones(12),
+    ]).astype(np.float32)
+    noise = np.concatenate([
+        np.full(3, o.noise_ang_vel),
+        np.full(3, o.noise_gravity),
+        np.zeros(3),
+        np.full(12, o.noise_joint_pos),
+        np.full(12, o.noise_joint_vel),
+        np.zeros(12),
+    ]).astype(np.float32)
+    return scales, noise
+
+
+class Go2Env:
+    """N Go2 worlds in one Newton model; see the module docstring for the step."""
+
+    def __init__(self, cfg: EnvConfig, device: str = "cpu", terrain=None):
+        validate(cfg)
+        self.cfg = cfg
+        self.device = resolve_device(device)
+        wp.init()
+        share_stream_with_torch(self.device)
+        self.num_envs = cfg.num_envs
+        self.num_obs = OBS_DIM
+        self.num_actions = ACTION_DIM
+        self.history_length = cfg.observations.history_length
+        self.max_episode_steps = cfg.max_episode_steps
+        self.terrain = terrain
+
+        with wp.ScopedDevice(self.device):
+            self.model, self.layout = build_scene(cfg.num_envs, self.device, terrain, cfg.init_state.spawn_height)
+            s = cfg.solver
+            self.solver = newton.solvers.SolverMuJoCo(
+                self.model,
+                njmax=s.njmax,
+                nconmax=s.nconmax,
+                iterations=s.iterations,
+                ls_iterations=s.ls_iterations,
+                integrator=s.integrator,
+                cone=s.cone,
+            )
+            self.state_0 = self.model.state()
+            self.state_1 = self.model.state()
+            self.control = self.model.control()
+            self._allocate()
+            self.trunk_geom = trunk_geom_mask(self.solver, self.layout, self.device)
+            self.reset()
+            self.graph = None
+            if cfg.use_cuda_graph:
+                self._capture()
+
+    # ------------------------------------------------------------------ buffers
+    def _allocate(self) -> None:
+        n, d = self.num_envs, self.device
+        cfg = self.cfg
+        zeros = lambda shape, dtype=float: wp.zeros(shape, dtype=dtype, device=d)  # noqa: E731
+        self.default_joint_pos = wp.array(go2.DEFAULT_JOINT_POS, dtype=float, device=d)
+        self.effort_limit = wp.array(go2.EFFORT_LIMIT, dtype=float, device=d)
+        self.kp = wp.full((n, ACTION_DIM), cfg.kp, dtype=float, device=d)
+        self.kd = wp.full((n, ACTION_DIM), cfg.kd, dtype=float, device=d)
+        self.motor_strength = wp.full((n, ACTION_DIM), 1.0, dtype=float, device=d)
+        scales, noise = observation_scales(cfg)
+        self.obs_scales = wp.array(scales, dtype=float, device=d)
+        self.obs_noise = wp.array(noise, dtype=float, device=d)
+
+        self.actions = zeros((n, ACTION_DIM))
+        self.actions_prev = zeros((n, ACTION_DIM))
+        self.actions_prev2 = zeros((n, ACTION_DIM))
+        self.joint_targets = zeros((n, ACTION_DIM))
+        self.joint_torques = zeros((n, ACTION_DIM))
+
+        self.base_pos = zeros(n, wp.vec3)
+        self.base_quat = zeros(n, wp.quat)
+        self.base_lin_vel_b = zeros(n, wp.vec3)
+        self.base_ang_vel_b = zeros(n, wp.vec3)
+        self.projected_gravity = zeros(n, wp.vec3)
+        self.commands = zeros(n, wp.vec3)
+        self.heading_target = zeros(n)
+        self.spawn_origin = wp.array(self._spawn_origins(), dtype=wp.vec3, device=d)
+
+        self.joint_pos = zeros((n, ACTION_DIM))
+        self.joint_vel = zeros((n, ACTION_DIM))
+        self.joint_vel_prev = zeros((n, ACTION_DIM))
+        self.foot_bodies = wp.array(self.layout.foot_bodies, dtype=int, device=d)
+        self.foot_pos_w = zeros((n, 4), wp.vec3)
+        self.foot_pos_b = zeros((n, 4), wp.vec3)
+        self.foot_vel_b = zeros((n, 4), wp.vec3)
+        self.base_height = zeros(n)
+
+        self.obs = zeros((n, OBS_DIM))
+        self.history = zeros((n, self.history_length, OBS_DIM))
+        self.reward_computer = RewardComputer(cfg.rewards, n, device=d)
+        self.reward = self.reward_computer.reward
+
+        self.episode_step = zeros(n, wp.int32)
+        self.trunk_contact = zeros(n, wp.int32)
+        self.terminated = zeros(n, wp.int32)
+        self.time_out = zeros(n, wp.int32)
+        self.diverged = zeros(n, wp.int32)
+        self.done = zeros(n, wp.int32)
+        self.diverged_count = zeros(1, int)
+        self.world_mask = zeros(n + 1, wp.bool)
+        self.step_counter = zeros(1, int)
+
+        # torch views (shared memory, no copies)
+        t = wp.to_torch
+        self.obs_t = t(self.obs)
+        self.history_t = t(self.history)
+        self.actions_t = t(self.actions)
+        self.reward_t = t(self.reward)
+        self.done_t = t(self.done)
+        self.time_out_t = t(self.time_out)
+        self.terminated_t = t(self.terminated)
+        self.episode_step_t = t(self.episode_step)
+        self.commands_t = t(self.commands)
+        self.base_lin_vel_t = t(self.base_lin_vel_b)
+        self.base_ang_vel_t = t(self.base_ang_vel_b)
+        self.diverged_count_t = t(self.diverged_count)
+        self.reward_terms_t = t(self.reward_computer.term_values)
+        self.episode_reward_means_t = t(self.reward_computer.episode_term_means)
+        self.episode_reset_count_t = t(self.reward_computer.reset_count)
+
+    def _spawn_origins(self) -> np.ndarray:
+        if self.terrain is None:
+            return np.zeros((self.num_envs, 3), dtype=np.float32)
+        return np.asarray(self.terrain.env_origins(self.num_envs), dtype=np.float32)
+
+    # ------------------------------------------------------------------ stepping
+    def _physics(self) -> None:
+        """Joint targets from the actions, then ``decimation`` PD + solver substeps."""
+        n, lay, cfg = self.num_envs, self.layout, self.cfg
+        wp.launch(
+            pd_k.actions_to_targets_kernel,
+            dim=(n, ACTION_DIM),
+            inputs=[self.actions, self.default_joint_pos, cfg.action_scale, cfg.action_clip],
+            outputs=[self.joint_targets],
+        )
+        for _ in range(cfg.decimation):
+            wp.launch(
+                pd_k.pd_torque_kernel,
+                dim=(n, ACTION_DIM),
+                inputs=[
+                    self.state_0.joint_q, self.state_0.joint_qd, self.joint_targets, self.kp, self.kd,
+                    self.motor_strength, self.effort_limit, lay.coord_stride, 7, lay.dof_stride, 6,
+                ],
+                outputs=[self.control.joint_f, self.joint_torques],
+            )
+            self.solver.step(self.state_0, self.state_1, self.control, None, cfg.sim_dt)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+
+    def _base_state(self) -> None:
+        lay = self.layout
+        wp.launch(
+            obs_k.base_state_kernel,
+            dim=self.num_envs,
+            inputs=[self.state_0.joint_q, self.state_0.joint_qd, lay.coord_stride, lay.dof_stride],
+            outputs=[self.base_pos, self.base_quat, self.base_lin_vel_b, self.base_ang_vel_b, self.projected_gravity],
+        )
+
+    def _terminations(self) -> None:
+        lay, t = self.layout, self.cfg.termination
+        self.trunk_contact.zero_()
+        data = self.solver.mjw_data
+        wp.launch(
+            reset_k.trunk_contact_kernel,
+            dim=data.naconmax,
+            inputs=[data.nacon, data.contact.geom, data.contact.worldid, data.contact.dist, self.trunk_geom],
+            outputs=[self.trunk_contact],
+        )
+        wp.launch(
+            reset_k.termination_kernel,
+            dim=self.num_envs,
+            inputs=[
+                self.state_0.joint_q, self.state_0.joint_qd, lay.coord_stride, lay.dof_stride,
+                self.projected_gravity, self.trunk_contact, int(t.base_contact), math.cos(t.max_tilt_rad),
+                t.max_joint_speed, t.max_base_speed, self.max_episode_steps,
+            ],
+            outputs=[self.episode_step, self.terminated, self.time_out, self.diverged, self.done, self.diverged_count],
+        )
+
+    def _kinematics(self) -> None:
+        """Joint and foot state and base height above the terrain after the physics substeps."""
+        lay = self.layout
+        wp.launch(
+            kin_k.joint_state_kernel,
+            dim=(self.num_envs, ACTION_DIM),
+            inputs=[self.state_0.joint_q, self.state_0.joint_qd, lay.coord_stride, lay.dof_stride],
+            outputs=[self.joint_pos, self.joint_vel],
+        )
+        wp.launch(
+            kin_k.foot_state_kernel,
+            dim=(self.num_envs, 4),
+            inputs=[
+                self.state_0.body_q, self.state_0.body_qd, self.model.body_com, self.foot_bodies,
+                lay.body_stride, lay.base_body, wp.vec3(*go2.FOOT_OFFSET),
+            ],
+            outputs=[self.foot_pos_w, self.foot_pos_b, self.foot_vel_b],
+        )
+        wp.launch(kin_k.base_height_kernel, dim=self.num_envs, inputs=[self.base_pos], outputs=[self.base_height])
+
+    def _rewards(self) -> None:
+        """Reward of the step just simulated (before resets), per-term episode sums for logging."""
+        self.reward_computer.compute(
+            base_lin_vel_b=self.base_lin_vel_b,
+            base_ang_vel_b=self.base_ang_vel_b,
+            projected_gravity=self.projected_gravity,
+            commands=self.commands,
+            base_height=self.base_height,
+            joint_vel=self.joint_vel,
+            joint_vel_prev=self.joint_vel_prev,
+            joint_torque=self.joint_torques,
+            actions=self.actions,
+            actions_prev=self.actions_prev,
+            actions_prev2=self.actions_prev2,
+            foot_pos_b=self.foot_pos_b,
+            foot_vel_b=self.foot_vel_b,
+            dt_policy=self.cfg.policy_dt,
+        )
+        self.reward_computer.reset_episode_sums(self.done, self.cfg.episode_length_s)
+
+    def _reset_done(self, shift_actions: bool) -> None:
+        """Re-initialise the worlds flagged in ``done`` and clear their solver buffers.
+
+        With ``shift_actions`` the action history of the other worlds moves on by one step.
+        """
+        lay, init = self.layout, self.cfg.init_state
+        wp.launch(
+            reset_k.shift_actions_kernel,
+            dim=(self.num_envs, ACTION_DIM),
+            inputs=[self.actions, self.done, int(shift_actions)],
+            outputs=[self.actions_prev, self.actions_prev2],
+        )
+        wp.launch(
+            reset_k.reset_state_kernel,
+            dim=self.num_envs,
+            inputs=[
+                self.done, self.spawn_origin, self.default_joint_pos, init.spawn_height, init.xy_offset,
+                int(init.randomize_yaw), wp.vec2(*init.joint_pos_factor), init.base_lin_vel, init.base_ang_vel,
+                lay.coord_stride, lay.dof_stride, self.cfg.seed, self.step_counter,
+            ],
+            outputs=[self.state_0.joint_q, self.state_0.joint_qd, self.episode_step, self.world_mask],
+        )
+        self.solver.reset(self.state_0, world_mask=self.world_mask, flags=0)
+
+    def _observe(self, only_reset: bool = False) -> None:
+        """Base state, commands, o_t and the history, for the (possibly reset) current state.
+
+        With ``only_reset`` the worlds not flagged in ``done`` are left exactly as they were.
+        """
+        lay, c, o = self.layout, self.cfg.commands, self.cfg.observations
+        self._base_state()
+        wp.launch(
+            cmd_k.command_kernel,
+            dim=self.num_envs,
+            inputs=[
+                self.base_quat, self.episode_step, max(1, round(c.resample_time_s / self.cfg.policy_dt)),
+                wp.vec2(*c.lin_vel_x), wp.vec2(*c.lin_vel_y), wp.vec2(*c.ang_vel_yaw), wp.vec2(*c.heading),
+                int(c.heading_mode), c.heading_gain, c.yaw_rate_limit, c.min_lin_vel_norm, self.cfg.seed,
+                self.step_counter, self.done, int(only_reset),
+            ],
+            outputs=[self.commands, self.heading_target],
+        )
+        wp.launch(
+            obs_k.observation_kernel,
+            dim=(self.num_envs, OBS_DIM),
+            inputs=[
+                self.base_ang_vel_b, self.projected_gravity, self.commands, self.state_0.joint_q,
+                self.state_0.joint_qd, self.default_joint_pos, self.actions_prev, lay.coord_stride,
+                lay.dof_stride, self.obs_scales, self.obs_noise, int(o.add_noise), o.clip, self.cfg.seed,
+                self.step_counter, self.done, int(only_reset),
+            ],
+            outputs=[self.obs],
+        )
+        wp.launch(
+            obs_k.history_push_kernel,
+            dim=(self.num_envs, OBS_DIM),
+            inputs=[self.obs, self.done, int(only_reset)],
+            outputs=[self.history],
+        )
+        wp.launch(obs_k.advance_counter_kernel, dim=1, outputs=[self.step_counter])
+
+    def _step_graph_body(self) -> None:
+        wp.copy(self.joint_vel_prev, self.joint_vel)
+        self._physics()
+        self._base_state()
+        self._kinematics()
+        self._terminations()
+        self._rewards()
+        self._reset_done(shift_actions=True)
+        self._observe()
+
+    def _capture(self) -> None:
+        """Warm up once (compiles kernels, lets the solver allocate), then capture one env step."""
+        backup_q = wp.clone(self.state_0.joint_q)
+        backup_qd = wp.clone(self.state_0.joint_qd)
+        counter = wp.clone(self.step_counter)
+        self._step_graph_body()
+        wp.copy(self.state_0.joint_q, backup_q)
+        wp.copy(self.state_0.joint_qd, backup_qd)
+        wp.copy(self.step_counter, counter)
+        self.reset()
+        with wp.ScopedCapture(device=self.device) as capture:
+            self._step_graph_body()
+        self.graph = capture.graph
+
+    def step(self, actions: torch.Tensor):
+        """Advance every world by one policy step (``decimation`` physics steps).
+
+        Args:
+            actions: (num_envs, 12) float32 tensor on the env's device.
+
+        Returns:
+            (obs (N, 45), reward (N,), done (N,) int32, info) where ``info`` holds ``time_out``
+            (N,), ``terminated`` (N,) and ``history`` (N, H, 45). All are views of Warp arrays,
+            overwritten by the next step: clone what must be kept.
+        """
+        if actions.shape != self.actions_t.shape:
+            raise ValueError(f"actions must have shape {tuple(self.actions_t.shape)}, got {tuple(actions.shape)}")
+        self.actions_t.copy_(actions)
+        with wp.ScopedDevice(self.device):
+            if self.graph is not None:
+                wp.capture_launch(self.graph)
+            else:
+                self._step_graph_body()
+        return self.obs_t, self.reward_t, self.done_t, self.info
+
+    @property
+    def info(self) -> dict:
+        return {"time_out": self.time_out_t, "terminated": self.terminated_t, "history": self.history_t}
+
+    def reset(self, mask: torch.Tensor | np.ndarray | None = None):
+        """Reset the worlds in ``mask`` (bool, num_envs; all when None) and observe.
+
+        Not captured: call it between steps (e.g. at start-up or to reset a subset for evaluation).
+        Returns (obs, history) views.
+        """
+        with wp.ScopedDevice(self.device):
+            if mask is None:
+                self.done.fill_(1)
+            else:
+                m = torch.as_tensor(mask, device=self.done_t.device).to(torch.int32)
+                if m.shape != self.done_t.shape:
+                    raise ValueError(f"mask must have shape {tuple(self.done_t.shape)}, got {tuple(m.shape)}")
+                self.done_t.copy_(m)
+            self._reset_done(shift_actions=False)
+            self._observe(only_reset=True)
+            self.done.zero_()
+        return self.obs_t, self.history_t
+
+    def diverged_worlds(self) -> int:
+        """Number of world resets caused by non-finite or exploding state so far (host sync)."""
+        return int(self.diverged_count.numpy()[0])

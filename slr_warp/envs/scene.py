@@ -1,0 +1,112 @@
+"""Builds the Newton model: N Go2 worlds replicated around one global terrain shape."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+import newton
+from slr_warp.robots import go2
+
+
+CONTACT_GAP = 0.01
+"""Contact detection gap [m] for robot and terrain shapes."""
+
+
+@dataclass
+class RobotLayout:
+    """Where one robot's entries sit inside each world's slice of the model arrays.
+
+    Per world ``w``: coordinates ``[w * coord_stride, (w + 1) * coord_stride)`` of ``joint_q``,
+    dofs ``[w * dof_stride, ...)`` of ``joint_qd``/``joint_f``, bodies ``[w * body_stride, ...)``.
+    """
+
+    coord_stride: int
+    dof_stride: int
+    body_stride: int
+    shape_stride: int
+    base_body: int
+    foot_bodies: tuple[int, ...]
+    foot_shapes: tuple[int, ...]
+    trunk_shapes: tuple[int, ...]
+
+
+def _leaf(label: str) -> str:
+    """Last component of a Newton label such as ``go2/worldbody/base/FL_hip``."""
+    return label.rsplit("/", 1)[-1]
+
+
+def build_robot_builder(spawn_height: float = go2.SPAWN_HEIGHT) -> newton.ModelBuilder:
+    """One Go2 (our MJCF) in a builder, at the default pose ``spawn_height`` above the origin."""
+    robot = newton.ModelBuilder()
+    newton.solvers.SolverMuJoCo.register_custom_attributes(robot)
+    # Newton's default contact gap (0.1 m) makes MuJoCo-Warp list every geom within 10 cm of the
+    # ground as a contact (~32 per standing robot); 1 cm keeps it to the real ones.
+    robot.rigid_gap = CONTACT_GAP
+    robot.add_mjcf(str(go2.MJCF_PATH), floating=True)
+    names = [_leaf(label) for label in robot.joint_label]
+    coord = 7
+    for joint_name, value in zip(go2.JOINT_NAMES, go2.DEFAULT_JOINT_POS):
+        if joint_name not in names:
+            raise RuntimeError(f"joint {joint_name} missing from {go2.MJCF_PATH}")
+    # The free joint comes first; the 12 hinges follow in tree order.
+    robot.joint_q[:3] = [0.0, 0.0, spawn_height]
+    robot.joint_q[3:7] = [0.0, 0.0, 0.0, 1.0]
+    robot.joint_q[coord : coord + go2.NUM_JOINTS] = [float(v) for v in go2.DEFAULT_JOINT_POS]
+    return robot
+
+
+def robot_layout(robot: newton.ModelBuilder) -> RobotLayout:
+    """Strides and the indices (within one world) of the base, feet and trunk shapes."""
+    body_names = [_leaf(label) for label in robot.body_label]
+    shape_names = [_leaf(label) for label in robot.shape_label]
+    joint_names = [_leaf(label) for label in robot.joint_label]
+    hinge_names = [n for n in joint_names if n in go2.JOINT_NAMES]
+    if tuple(hinge_names) != go2.JOINT_NAMES:
+        raise RuntimeError(f"joint order {hinge_names} differs from go2.JOINT_NAMES {go2.JOINT_NAMES}")
+    base = body_names.index(go2.BASE_NAME)
+    feet = tuple(body_names.index(n) for n in go2.CALF_NAMES)
+    foot_shapes = tuple(shape_names.index(n) for n in go2.FOOT_NAMES)
+    trunk = tuple(i for i, b in enumerate(robot.shape_body) if b == base)
+    return RobotLayout(
+        coord_stride=robot.joint_coord_count,
+        dof_stride=robot.joint_dof_count,
+        body_stride=robot.body_count,
+        shape_stride=robot.shape_count,
+        base_body=base,
+        foot_bodies=feet,
+        foot_shapes=foot_shapes,
+        trunk_shapes=trunk,
+    )
+
+
+def build_scene(num_envs: int, device: str, terrain=None, spawn_height: float = go2.SPAWN_HEIGHT):
+    """Finalize a model with ``num_envs`` Go2 worlds and one global terrain shape.
+
+    ``terrain`` is None for a ground plane, or an object with ``add_to_builder(builder)`` that adds
+    its global shape(s). Returns (model, RobotLayout).
+    """
+    robot = build_robot_builder(spawn_height)
+    layout = robot_layout(robot)
+    scene = newton.ModelBuilder()
+    newton.solvers.SolverMuJoCo.register_custom_attributes(scene)
+    scene.rigid_gap = CONTACT_GAP
+    scene.replicate(robot, num_envs)
+    if terrain is None:
+        scene.add_ground_plane()
+    else:
+        terrain.add_to_builder(scene)
+    model = scene.finalize(device=device)
+    return model, layout
+
+
+def trunk_geom_mask(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout, device: str) -> wp.array:
+    """int32 mask over MuJoCo geom ids: 1 for the trunk geoms of the robot (world 0 template)."""
+    geom_to_shape = solver.mjc_geom_to_newton_shape.numpy()[0]
+    trunk = set(layout.trunk_shapes)
+    mask = np.array([1 if s in trunk else 0 for s in geom_to_shape], dtype=np.int32)
+    if mask.sum() != len(trunk):
+        raise RuntimeError(f"found {mask.sum()} MuJoCo geoms for {len(trunk)} trunk shapes")
+    return wp.array(mask, dtype=wp.int32, device=device)
