@@ -85,8 +85,8 @@ class Go2Env:
             self.control = self.model.control()
             self._allocate()
             self.trunk_geom = trunk_geom_mask(self.solver, self.layout, self.device)
-            self.reset()
             self.graph = None
+            self._warm_up()
             if cfg.use_cuda_graph:
                 self._capture()
 
@@ -330,16 +330,25 @@ class Go2Env:
         self._reset_done(shift_actions=True)
         self._observe()
 
-    def _capture(self) -> None:
-        """Warm up once (compiles kernels, lets the solver allocate), then capture one env step."""
-        backup_q = wp.clone(self.state_0.joint_q)
-        backup_qd = wp.clone(self.state_0.joint_qd)
-        counter = wp.clone(self.step_counter)
-        self._step_graph_body()
-        wp.copy(self.state_0.joint_q, backup_q)
-        wp.copy(self.state_0.joint_qd, backup_qd)
-        wp.copy(self.step_counter, counter)
+    def _warm_up(self) -> None:
+        """Run one step (compiles every kernel, lets the solver allocate), then start afresh.
+
+        Afterwards every buffer that carries state between steps is as it was before the first
+        step, so graph replay and eager stepping produce the same trajectories.
+        """
         self.reset()
+        self._step_graph_body()
+        for array in (
+            self.actions, self.actions_prev, self.actions_prev2, self.joint_vel, self.joint_vel_prev,
+            self.commands, self.heading_target, self.episode_step, self.step_counter, self.diverged_count,
+            self.reward_computer.episode_sums,
+        ):
+            array.zero_()
+        self.solver.reset(self.state_0, flags=0)
+        self.reset()
+
+    def _capture(self) -> None:
+        """Capture one env step into a graph (replayed by ``step``)."""
         with wp.ScopedCapture(device=self.device) as capture:
             self._step_graph_body()
         self.graph = capture.graph

@@ -1,0 +1,91 @@
+"""Command resampling and the heading controller against hand-worked numbers."""
+
+import math
+
+import numpy as np
+import warp as wp
+
+from slr_warp.kernels import commands as cmd_k
+
+N = 256
+
+
+def launch(quat, step, commands, heading, heading_mode=0, counter=0, seed=5, min_norm=0.0, mask=None, only=0,
+           interval=500):
+    mask = np.ones(len(step), np.int32) if mask is None else mask
+    wp.launch(
+        cmd_k.command_kernel, dim=len(step),
+        inputs=[
+            wp.array(quat, dtype=wp.quat), wp.array(step, dtype=wp.int32), interval,
+            wp.vec2(-1.0, 1.0), wp.vec2(-0.5, 0.25), wp.vec2(-2.0, 2.0), wp.vec2(-math.pi, math.pi),
+            heading_mode, 0.5, 1.0, min_norm, seed, wp.array([counter], dtype=int),
+            wp.array(mask, dtype=wp.int32), only,
+        ],
+        outputs=[commands, heading], device="cpu",
+    )
+    return commands.numpy().copy(), heading.numpy().copy()
+
+
+def identity(n):
+    q = np.zeros((n, 4), np.float32)
+    q[:, 3] = 1
+    return q
+
+
+def test_resample_in_ranges_and_covering_them():
+    commands = wp.zeros(N, dtype=wp.vec3, device="cpu")
+    heading = wp.zeros(N, dtype=float, device="cpu")
+    cmd, head = launch(identity(N), np.zeros(N, np.int32), commands, heading)
+    for k, (lo, hi) in enumerate([(-1, 1), (-0.5, 0.25), (-2, 2)]):
+        assert cmd[:, k].min() >= lo and cmd[:, k].max() <= hi
+        assert cmd[:, k].min() < lo + 0.1 * (hi - lo) and cmd[:, k].max() > hi - 0.1 * (hi - lo)
+    assert head.min() >= -math.pi and head.max() <= math.pi
+
+
+def test_only_due_envs_resample():
+    commands = wp.array(np.full((4, 3), 9.0, np.float32), dtype=wp.vec3, device="cpu")
+    heading = wp.zeros(4, dtype=float, device="cpu")
+    cmd, _ = launch(identity(4), np.array([0, 1, 500, 499], np.int32), commands, heading)
+    assert np.all(cmd[0] != 9.0) and np.all(cmd[2] != 9.0)
+    np.testing.assert_array_equal(cmd[1], 9.0)
+    np.testing.assert_array_equal(cmd[3], 9.0)
+
+
+def test_seed_and_counter_make_draws_reproducible():
+    c1, _ = launch(identity(N), np.zeros(N, np.int32), wp.zeros(N, dtype=wp.vec3), wp.zeros(N, dtype=float))
+    c2, _ = launch(identity(N), np.zeros(N, np.int32), wp.zeros(N, dtype=wp.vec3), wp.zeros(N, dtype=float))
+    c3, _ = launch(identity(N), np.zeros(N, np.int32), wp.zeros(N, dtype=wp.vec3), wp.zeros(N, dtype=float),
+                   counter=1)
+    np.testing.assert_array_equal(c1, c2)
+    assert not np.allclose(c1, c3)
+
+
+def test_small_planar_commands_are_zeroed():
+    cmd, _ = launch(identity(N), np.zeros(N, np.int32), wp.zeros(N, dtype=wp.vec3), wp.zeros(N, dtype=float),
+                    min_norm=0.5)
+    norm = np.linalg.norm(cmd[:, :2], axis=1)
+    assert np.all((norm == 0) | (norm >= 0.5))
+    assert (norm == 0).any() and (norm > 0).any()
+
+
+def test_heading_controller():
+    # Base yawed by +30 deg, target heading +90 deg: error 60 deg = 1.0472 rad -> 0.5 * err = 0.5236.
+    # Target -170 deg seen from +170 deg: wrapped error +20 deg -> +0.1745.
+    # Target +180 deg from 0: error pi -> clipped at 1.0.
+    yaws = [math.radians(30), math.radians(170), 0.0]
+    targets = [math.radians(90), math.radians(-170), math.pi - 1e-4]
+    quat = np.array([[0, 0, math.sin(y / 2), math.cos(y / 2)] for y in yaws], np.float32)
+    commands = wp.zeros(3, dtype=wp.vec3, device="cpu")
+    heading = wp.array(np.array(targets, np.float32), device="cpu")
+    cmd, head = launch(quat, np.ones(3, np.int32), commands, heading, heading_mode=1)
+    np.testing.assert_allclose(cmd[:, 2], [0.5 * math.radians(60), 0.5 * math.radians(20), 1.0], atol=1e-4)
+    np.testing.assert_allclose(head, targets, atol=1e-6)
+
+
+def test_only_masked_envs_are_touched():
+    commands = wp.array(np.full((4, 3), 9.0, np.float32), dtype=wp.vec3, device="cpu")
+    heading = wp.zeros(4, dtype=float, device="cpu")
+    cmd, _ = launch(identity(4), np.zeros(4, np.int32), commands, heading, heading_mode=1,
+                    mask=np.array([0, 1, 0, 0], np.int32), only=1)
+    np.testing.assert_array_equal(cmd[[0, 2, 3]], 9.0)
+    assert np.all(cmd[1, :2] != 9.0)

@@ -1,0 +1,183 @@
+"""Go2Env on Warp's CPU device: shapes, zero-copy views, standing, resets, divergence, graphs."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import torch
+import warp as wp
+
+from slr_warp.envs.config import go2_env, go2_eval_env
+from slr_warp.envs.device import DeviceError, resolve_device
+from slr_warp.envs.go2_env import Go2Env
+from slr_warp.robots import go2
+
+N = 4
+
+
+def make_env(num_envs=N, graph=True, **changes):
+    cfg = go2_eval_env(go2_env(num_envs=num_envs, seed=3))
+    cfg = dataclasses.replace(cfg, use_cuda_graph=graph, **changes)
+    return Go2Env(cfg, device="cpu")
+
+
+@pytest.fixture(scope="module")
+def env():
+    return make_env()
+
+
+def test_shapes_dtypes_and_devices(env):
+    obs, hist = env.reset()
+    assert obs.shape == (N, 45) and obs.dtype == torch.float32
+    assert hist.shape == (N, 10, 45) and hist.dtype == torch.float32
+    o, r, d, info = env.step(torch.zeros(N, 12))
+    assert o.shape == (N, 45) and r.shape == (N,) and d.shape == (N,)
+    assert info["time_out"].shape == (N,) and info["history"].shape == (N, 10, 45)
+    for t in (o, r, d, info["time_out"], info["history"]):
+        assert t.device.type == "cpu"
+    assert torch.isfinite(o).all() and torch.isfinite(r).all()
+    with pytest.raises(ValueError, match="shape"):
+        env.step(torch.zeros(N, 11))
+
+
+def test_torch_views_share_memory_with_warp(env):
+    pairs = [(env.obs_t, env.obs), (env.history_t, env.history), (env.actions_t, env.actions),
+             (env.reward_t, env.reward), (env.done_t, env.done)]
+    for tensor, array in pairs:
+        assert tensor.data_ptr() == array.ptr
+    env.step(torch.zeros(N, 12))
+    np.testing.assert_array_equal(env.obs_t.numpy(), env.obs.numpy())
+    # writing through torch is seen by Warp
+    env.actions_t.fill_(0.5)
+    assert np.all(env.actions.numpy() == 0.5)
+
+
+def test_history_holds_the_last_observations_in_order(env):
+    env.reset()
+    seen = []
+    for _ in range(12):
+        obs, _, done, info = env.step(torch.zeros(N, 12))
+        assert not done.any()
+        seen.append(obs.clone())
+    hist = info["history"]
+    for row in range(10):
+        torch.testing.assert_close(hist[:, row], seen[2 + row])
+
+
+def test_reset_fills_history_with_current_observation(env):
+    obs, hist = env.reset()
+    for row in range(10):
+        torch.testing.assert_close(hist[:, row], obs)
+    # the previous-action part of o_t is zero right after a reset
+    assert torch.all(obs[:, 33:] == 0)
+
+
+def test_zero_action_standing_for_two_seconds():
+    env = make_env(num_envs=2)
+    env.reset()
+    heights = []
+    steps = int(2.0 / env.cfg.policy_dt)
+    for _ in range(steps):
+        _, _, done, _ = env.step(torch.zeros(2, 12))
+        assert not done.any(), "a standing robot must not terminate"
+        heights.append(env.base_pos.numpy()[:, 2].copy())
+    heights = np.array(heights)
+    # Kp 20 alone lets the Go2 sag below its nominal 0.32 m, but it stays up and settles
+    assert heights[-1].min() > 0.2
+    assert np.abs(heights[-1] - heights[-10]).max() < 0.01
+    grav = env.projected_gravity.numpy()
+    assert np.all(-grav[:, 2] > math.cos(0.3))
+    assert env.diverged_worlds() == 0
+
+
+def test_masked_reset_touches_only_masked_worlds(env):
+    env.reset()
+    for _ in range(5):
+        env.step(torch.full((N, 12), 0.3))
+    q_before = env.state_0.joint_q.numpy().reshape(N, -1).copy()
+    obs_before = env.obs_t.clone()
+    hist_before = env.history_t.clone()
+    cmd_before = env.commands_t.clone()
+    mask = torch.tensor([False, True, False, True])
+    env.reset(mask)
+    q_after = env.state_0.joint_q.numpy().reshape(N, -1)
+    keep = ~mask
+    np.testing.assert_array_equal(q_after[keep.numpy()], q_before[keep.numpy()])
+    torch.testing.assert_close(env.obs_t[keep], obs_before[keep])
+    torch.testing.assert_close(env.history_t[keep], hist_before[keep])
+    torch.testing.assert_close(env.commands_t[keep], cmd_before[keep])
+    # the reset worlds are back at the default pose (evaluation config: no pose randomisation)
+    np.testing.assert_allclose(q_after[mask.numpy(), 7:], np.tile(go2.DEFAULT_JOINT_POS, (2, 1)), atol=1e-6)
+    assert torch.all(env.episode_step_t[mask] == 0)
+    assert torch.all(env.obs_t[mask, 33:] == 0)
+
+
+def test_time_out_flags_and_auto_reset():
+    env = make_env(num_envs=2, episode_length_s=0.2)  # 10 policy steps
+    env.reset()
+    for i in range(10):
+        _, _, done, info = env.step(torch.zeros(2, 12))
+        if i < 9:
+            assert not done.any()
+    assert done.all() and info["time_out"].all() and not info["terminated"].any()
+    assert torch.all(env.episode_step_t == 0)
+
+
+def test_trunk_contact_terminates():
+    env = make_env(num_envs=2, termination=dataclasses.replace(go2_env().termination, max_tilt_rad=math.pi))
+    env.reset()
+    # put world 0 upside down just above the ground: its trunk lands on the terrain
+    q = env.state_0.joint_q.numpy().reshape(2, -1)
+    q[0, 2] = 0.12
+    q[0, 3:7] = [1.0, 0.0, 0.0, 0.0]  # 180 deg about x
+    wp.copy(env.state_0.joint_q, wp.array(q.ravel(), dtype=float))
+    terminated = False
+    for _ in range(25):
+        _, _, done, info = env.step(torch.zeros(2, 12))
+        if info["terminated"][0]:
+            terminated = True
+            break
+        assert not done[1]
+    assert terminated
+
+
+def test_diverged_world_is_reset_and_counted():
+    env = make_env(num_envs=3)
+    env.reset()
+    q = env.state_0.joint_q.numpy().reshape(3, -1)
+    q[1, 9] = np.nan
+    wp.copy(env.state_0.joint_q, wp.array(q.ravel(), dtype=float))
+    _, _, done, info = env.step(torch.zeros(3, 12))
+    assert done[1] and info["terminated"][1]
+    assert env.diverged_worlds() == 1
+    for _ in range(5):
+        obs, _, done, _ = env.step(torch.zeros(3, 12))
+        assert torch.isfinite(obs).all()
+    assert np.isfinite(env.state_0.joint_q.numpy()).all()
+    assert env.diverged_worlds() == 1
+
+
+def test_graph_replay_equals_eager_stepping():
+    results = []
+    for graph in (True, False):
+        cfg = dataclasses.replace(go2_env(num_envs=2, seed=11), use_cuda_graph=graph)
+        env = Go2Env(cfg, device="cpu")
+        actions = torch.linspace(-1, 1, 24).reshape(2, 12)
+        out = []
+        for _ in range(6):
+            obs, rew, _, _ = env.step(actions)
+            out.append((obs.clone(), rew.clone()))
+        results.append(out)
+    for (o1, r1), (o2, r2) in zip(*results):
+        torch.testing.assert_close(o1, o2, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(r1, r2, atol=1e-6, rtol=1e-5)
+
+
+def test_cuda_without_gpu_is_a_clear_error():
+    if wp.is_cuda_available() and torch.cuda.is_available():
+        pytest.skip("a GPU is present")
+    with pytest.raises(DeviceError, match="--device cpu"):
+        resolve_device("cuda")
+    with pytest.raises(DeviceError, match="unknown device"):
+        resolve_device("tpu")

@@ -1,0 +1,70 @@
+"""PD control kernels against a NumPy re-computation."""
+
+import numpy as np
+import warp as wp
+
+from slr_warp.kernels import pd_control as pd_k
+
+N, J, COORD, DOF = 3, 12, 19, 18
+
+
+def test_actions_to_targets_matches_numpy():
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-150, 150, (N, J)).astype(np.float32)
+    default = rng.uniform(-1, 1, J).astype(np.float32)
+    out = wp.zeros((N, J), dtype=float, device="cpu")
+    wp.launch(
+        pd_k.actions_to_targets_kernel, dim=(N, J),
+        inputs=[wp.array(actions, device="cpu"), wp.array(default, device="cpu"), 0.25, 100.0],
+        outputs=[out], device="cpu",
+    )
+    expected = default + 0.25 * np.clip(actions, -100, 100)
+    np.testing.assert_allclose(out.numpy(), expected, rtol=1e-6)
+
+
+def test_pd_torque_with_clipping_matches_numpy():
+    rng = np.random.default_rng(1)
+    joint_q = rng.uniform(-2, 2, N * COORD).astype(np.float32)
+    joint_qd = rng.uniform(-20, 20, N * DOF).astype(np.float32)
+    targets = rng.uniform(-2, 2, (N, J)).astype(np.float32)
+    kp = rng.uniform(16, 24, (N, J)).astype(np.float32)
+    kd = rng.uniform(0.4, 0.6, (N, J)).astype(np.float32)
+    strength = rng.uniform(0.8, 1.2, (N, J)).astype(np.float32)
+    limit = np.array([23.7, 23.7, 45.43] * 4, dtype=np.float32)
+    joint_f = wp.full(N * DOF, 7.0, dtype=float, device="cpu")  # base wrench entries must survive
+    torques = wp.zeros((N, J), dtype=float, device="cpu")
+    wp.launch(
+        pd_k.pd_torque_kernel, dim=(N, J),
+        inputs=[wp.array(a, device="cpu") for a in (joint_q, joint_qd, targets, kp, kd, strength, limit)]
+        + [COORD, 7, DOF, 6],
+        outputs=[joint_f, torques], device="cpu",
+    )
+    q = joint_q.reshape(N, COORD)[:, 7:]
+    qd = joint_qd.reshape(N, DOF)[:, 6:]
+    raw = strength * (kp * (targets - q) - kd * qd)
+    expected = np.clip(raw, -limit, limit)
+    assert (np.abs(raw) > limit).any(), "test data must exercise the clipping"
+    np.testing.assert_allclose(torques.numpy(), expected, rtol=1e-5, atol=1e-5)
+    f = joint_f.numpy().reshape(N, DOF)
+    np.testing.assert_allclose(f[:, 6:], expected, rtol=1e-5, atol=1e-5)
+    np.testing.assert_array_equal(f[:, :6], 7.0)
+
+
+def test_pd_torque_hand_worked():
+    # Kp 20 * (0.5 - 0.2) - Kd 0.5 * 2.0 = 6 - 1 = 5 N m; strength 1.2 -> 6 N m.
+    joint_q = np.zeros(COORD, np.float32)
+    joint_q[7] = 0.2
+    joint_qd = np.zeros(DOF, np.float32)
+    joint_qd[6] = 2.0
+    targets = np.zeros((1, J), np.float32)
+    targets[0, 0] = 0.5
+    ones = np.ones((1, J), np.float32)
+    torques = wp.zeros((1, J), dtype=float, device="cpu")
+    joint_f = wp.zeros(DOF, dtype=float, device="cpu")
+    wp.launch(
+        pd_k.pd_torque_kernel, dim=(1, J),
+        inputs=[wp.array(joint_q), wp.array(joint_qd), wp.array(targets), wp.array(20 * ones), wp.array(0.5 * ones),
+                wp.array(1.2 * ones), wp.array(np.full(J, 100.0, np.float32)), COORD, 7, DOF, 6],
+        outputs=[joint_f, torques], device="cpu",
+    )
+    assert abs(torques.numpy()[0, 0] - 6.0) < 1e-5

@@ -1,0 +1,142 @@
+"""Termination, divergence and reset kernels against hand-made states."""
+
+import math
+
+import numpy as np
+import warp as wp
+
+from slr_warp.kernels import resets as reset_k
+
+COORD, DOF = 19, 18
+
+
+def standing(n):
+    q = np.zeros((n, COORD), np.float32)
+    q[:, 2] = 0.3
+    q[:, 6] = 1.0
+    return q
+
+
+def terminate(joint_q, joint_qd, gravity, contact, steps, max_steps=10, use_contact=1):
+    n = len(steps)
+    outs = [wp.array(np.array(steps, np.int32), dtype=wp.int32)] + [wp.zeros(n, dtype=wp.int32) for _ in range(4)]
+    count = wp.zeros(1, dtype=int)
+    wp.launch(
+        reset_k.termination_kernel, dim=n,
+        inputs=[
+            wp.array(joint_q.ravel()), wp.array(joint_qd.ravel()), COORD, DOF,
+            wp.array(gravity, dtype=wp.vec3), wp.array(np.array(contact, np.int32), dtype=wp.int32), use_contact,
+            math.cos(1.0), 1000.0, 100.0, max_steps,
+        ],
+        outputs=outs + [count], device="cpu",
+    )
+    step, term, timeout, diverged, done = (o.numpy() for o in outs)
+    return step, term, timeout, diverged, done, int(count.numpy()[0])
+
+
+def test_terminations_time_outs_and_divergence():
+    n = 6
+    q = standing(n)
+    qd = np.zeros((n, DOF), np.float32)
+    g = np.tile([0.0, 0.0, -1.0], (n, 1)).astype(np.float32)
+    # env 1: tilted by 1.2 rad > 1.0 rad limit; env 2: trunk contact; env 3: last step of the episode;
+    # env 4: NaN in a joint coordinate; env 5: joint speed 2000 rad/s.
+    g[1] = [math.sin(1.2), 0.0, -math.cos(1.2)]
+    q[4, 10] = np.nan
+    qd[5, 8] = 2000.0
+    contact = [0, 0, 1, 0, 0, 0]
+    steps = [3, 3, 3, 9, 3, 3]
+    step, term, timeout, diverged, done, count = terminate(q, qd, g, contact, steps)
+    np.testing.assert_array_equal(step, [4, 4, 4, 10, 4, 4])
+    np.testing.assert_array_equal(term, [0, 1, 1, 0, 1, 1])
+    np.testing.assert_array_equal(timeout, [0, 0, 0, 1, 0, 0])
+    np.testing.assert_array_equal(diverged, [0, 0, 0, 0, 1, 1])
+    np.testing.assert_array_equal(done, [0, 1, 1, 1, 1, 1])
+    assert count == 2
+
+
+def test_trunk_contact_can_be_switched_off():
+    q = standing(1)
+    *_, done, _ = terminate(q, np.zeros((1, DOF), np.float32), np.array([[0, 0, -1.0]], np.float32), [1], [0],
+                            use_contact=0)
+    assert done[0] == 0
+
+
+def test_trunk_contact_kernel_flags_only_trunk_geoms():
+    # geoms 1 and 2 are trunk; contacts: (0,1) pen. world 0; (0,3) world 1; (2,0) world 2 but
+    # separated (dist > 0); (0,2) world 3 beyond the contact count.
+    geoms = np.array([[0, 1], [0, 3], [2, 0], [0, 2]], np.int32)
+    worlds = np.array([0, 1, 2, 3], np.int32)
+    dist = np.array([-0.001, -0.01, 0.002, -0.01], np.float32)
+    flags = wp.zeros(4, dtype=wp.int32)
+    wp.launch(
+        reset_k.trunk_contact_kernel, dim=4,
+        inputs=[wp.array([3], dtype=int), wp.array(geoms, dtype=wp.vec2i), wp.array(worlds, dtype=int),
+                wp.array(dist), wp.array(np.array([0, 1, 1, 0], np.int32), dtype=wp.int32)],
+        outputs=[flags], device="cpu",
+    )
+    np.testing.assert_array_equal(flags.numpy(), [1, 0, 0, 0])
+
+
+def run_reset(done, origin, counter=0, seed=1, factor=(0.5, 1.5)):
+    n = len(done)
+    joint_q = wp.array(np.full(n * COORD, 9.0, np.float32))
+    joint_qd = wp.array(np.full(n * DOF, 9.0, np.float32))
+    steps = wp.array(np.full(n, 77, np.int32), dtype=wp.int32)
+    mask = wp.zeros(n + 1, dtype=wp.bool)
+    default = np.array([0.1, 0.8, -1.5, -0.1, 0.8, -1.5, 0.1, 1.0, -1.5, -0.1, 1.0, -1.5], np.float32)
+    wp.launch(
+        reset_k.reset_state_kernel, dim=n,
+        inputs=[
+            wp.array(np.array(done, np.int32), dtype=wp.int32), wp.array(origin, dtype=wp.vec3), wp.array(default),
+            0.42, 1.0, 1, wp.vec2(*factor), 0.5, 0.5, COORD, DOF, seed, wp.array([counter], dtype=int),
+        ],
+        outputs=[joint_q, joint_qd, steps, mask], device="cpu",
+    )
+    return (joint_q.numpy().reshape(n, COORD).copy(), joint_qd.numpy().reshape(n, DOF).copy(),
+            steps.numpy().copy(), mask.numpy().copy(), default)
+
+
+def test_reset_touches_only_done_worlds_and_samples_in_ranges():
+    n = 64
+    done = np.zeros(n, np.int32)
+    done[::2] = 1
+    origin = np.random.default_rng(0).uniform(-5, 5, (n, 3)).astype(np.float32)
+    q, qd, steps, mask, default = run_reset(done, origin)
+    r = done == 1
+    assert np.all(q[~r] == 9.0) and np.all(qd[~r] == 9.0) and np.all(steps[~r] == 77)
+    assert np.all(steps[r] == 0)
+    np.testing.assert_array_equal(mask[:n], r)
+    assert not mask[n]
+    assert np.all(np.abs(q[r, :2] - origin[r, :2]) <= 1.0)
+    np.testing.assert_allclose(q[r, 2], origin[r, 2] + 0.42, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(q[r, 3:7], axis=1), 1.0, atol=1e-5)
+    np.testing.assert_allclose(q[r, 3:5], 0.0, atol=1e-7)  # yaw only
+    ratio = q[r, 7:] / default
+    assert ratio.min() >= 0.5 and ratio.max() <= 1.5
+    assert ratio.min() < 0.6 and ratio.max() > 1.4  # covers the range
+    assert len(np.unique(ratio.round(5))) > 0.9 * ratio.size  # independent draws per joint
+    assert np.all(np.abs(qd[r, :6]) <= 0.5) and np.all(qd[r, 6:] == 0.0)
+
+
+def test_reset_draws_are_reproducible():
+    done = np.ones(8, np.int32)
+    origin = np.zeros((8, 3), np.float32)
+    a = run_reset(done, origin)[0]
+    b = run_reset(done, origin)[0]
+    c = run_reset(done, origin, seed=2)[0]
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, c)
+
+
+def test_shift_actions():
+    a = np.arange(24, dtype=np.float32).reshape(2, 12)
+    prev = wp.array(np.full((2, 12), 5.0, np.float32))
+    prev2 = wp.array(np.full((2, 12), 3.0, np.float32))
+    wp.launch(reset_k.shift_actions_kernel, dim=(2, 12),
+              inputs=[wp.array(a), wp.array(np.array([0, 1], np.int32), dtype=wp.int32), 1],
+              outputs=[prev, prev2], device="cpu")
+    np.testing.assert_array_equal(prev.numpy()[0], a[0])
+    np.testing.assert_array_equal(prev2.numpy()[0], 5.0)
+    np.testing.assert_array_equal(prev.numpy()[1], 0.0)
+    np.testing.assert_array_equal(prev2.numpy()[1], 0.0)
