@@ -397,6 +397,49 @@ class Go2Env:
             self.done.zero_()
         return self.obs_t, self.history_t
 
+    def _carried_arrays(self) -> dict[str, wp.array]:
+        """Every array whose value carries from one step to the next (the env's full state)."""
+        return {
+            "joint_q": self.state_0.joint_q,
+            "joint_qd": self.state_0.joint_qd,
+            "qacc_warmstart": self.solver.mjw_data.qacc_warmstart,
+            "actions": self.actions,
+            "actions_prev": self.actions_prev,
+            "actions_prev2": self.actions_prev2,
+            "joint_vel": self.joint_vel,
+            "commands": self.commands,
+            "heading_target": self.heading_target,
+            "episode_step": self.episode_step,
+            "step_counter": self.step_counter,
+            "diverged_count": self.diverged_count,
+            "episode_sums": self.reward_computer.episode_sums,
+            "obs": self.obs,
+            "history": self.history,
+            "spawn_origin": self.spawn_origin,
+            "kp": self.kp,
+            "kd": self.kd,
+            "motor_strength": self.motor_strength,
+        }
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """Copies of the env's full state, so that a resumed run continues the same trajectories."""
+        return {name: wp.to_torch(a).clone() for name, a in self._carried_arrays().items()}
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore a :meth:`state_dict`; shapes must match (same env count and model)."""
+        for name, array in self._carried_arrays().items():
+            if name not in state:
+                raise KeyError(f"env state lacks '{name}'")
+            view = wp.to_torch(array)
+            value = state[name]
+            if tuple(value.shape) != tuple(view.shape):
+                raise ValueError(f"env state '{name}' has shape {tuple(value.shape)}, this env {tuple(view.shape)}")
+            view.copy_(value.to(view.device))
+
+    def mean_terrain_level(self) -> float | None:
+        """Mean curriculum level over envs (host sync), or None on terrain without levels."""
+        return None
+
     def diverged_worlds(self) -> int:
         """Number of world resets caused by non-finite or exploding state so far (host sync)."""
         return int(self.diverged_count.numpy()[0])

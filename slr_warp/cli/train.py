@@ -1,0 +1,86 @@
+"""``train_slr.py`` / ``slr-train``: train a Go2 locomotion policy (SLR by default)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from slr_warp.runners.config import ALGORITHMS, train_config
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="train_slr.py",
+        description="Train a Unitree Go2 walking policy with SLR (or a baseline) on Newton + Warp.",
+        allow_abbrev=False,
+    )
+    p.add_argument("--num-envs", type=int, default=4096, help="parallel worlds (paper: 4096)")
+    p.add_argument("--device", default="cuda", help="cpu, cuda or cuda:N (default: cuda)")
+    p.add_argument("--max-iterations", type=int, default=None, help="PPO iterations to run (default: 6000)")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--terrain", default="plane", help="terrain: plane (default)")
+    p.add_argument("--algo", default="slr", choices=sorted(ALGORITHMS), help="method (default: slr)")
+    p.add_argument("--log-dir", default=None, help="run directory (default: runs/<algo>_<time>)")
+    p.add_argument("--resume", default=None, help="checkpoint (model_N.pt) to continue from")
+    p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints (default 100)")
+    p.add_argument("--headless", action="store_true", default=True, help="accepted for familiarity; always headless")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.num_envs < 1:
+        print("error: --num-envs must be >= 1", file=sys.stderr)
+        return 2
+    from slr_warp.envs.device import DeviceError, resolve_device
+
+    try:
+        device = resolve_device(args.device)
+    except DeviceError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+    from slr_warp.envs.factory import TerrainSpecError, make_env
+    from slr_warp.runners.checkpoint import CheckpointError
+    from slr_warp.runners.on_policy_runner import OnPolicyRunner
+
+    cfg = train_config(args.algo, num_envs=args.num_envs, seed=args.seed, terrain=args.terrain)
+    if args.max_iterations is not None:
+        cfg.runner.max_iterations = args.max_iterations
+    if args.save_interval is not None:
+        cfg.runner.save_interval = args.save_interval
+    if args.resume:
+        log_dir = Path(args.log_dir) if args.log_dir else Path(args.resume).resolve().parent
+    else:
+        log_dir = Path(args.log_dir or f"runs/{args.algo}_{time.strftime('%Y%m%d_%H%M%S')}")
+    import torch
+
+    torch.manual_seed(cfg.seed)
+    try:
+        env = make_env(cfg, device)
+    except TerrainSpecError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    runner = OnPolicyRunner(env, cfg, log_dir)
+    if args.resume:
+        try:
+            runner.load(args.resume)
+        except CheckpointError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    remaining = cfg.runner.max_iterations - runner.iteration
+    if remaining <= 0:
+        print(f"nothing to do: the checkpoint is at iteration {runner.iteration} >= --max-iterations")
+        return 0
+    runner.console.print(
+        f"training {cfg.algo} on {env.num_envs} envs ({device}), terrain {cfg.terrain}, "
+        f"iterations {runner.iteration}..{cfg.runner.max_iterations}, logs in {log_dir}"
+    )
+    runner.learn(remaining)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""Checkpoints: written atomically, read with ``weights_only=True``."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from slr_warp.runners.config import config_differences, to_dict
+
+
+class CheckpointError(ValueError):
+    """A checkpoint cannot be used for this run."""
+
+
+def write_atomic(path: Path, payload: dict[str, Any]) -> None:
+    """``torch.save`` into a temporary file beside ``path``, then rename it over ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """Load a checkpoint written by :func:`write_atomic` (tensors and plain containers only)."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint '{path}' does not exist")
+    try:
+        return torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as exc:  # corrupt file, foreign pickle, ...
+        raise CheckpointError(f"'{path}' is not a readable slr-warp checkpoint: {exc}") from exc
+
+
+# Keys that may differ between a checkpoint's run and the run that resumes it.
+RESUMABLE_CHANGES = ("runner.max_iterations", "runner.save_interval")
+
+
+def check_compatible(checkpoint: dict[str, Any], cfg) -> None:
+    """Raise CheckpointError unless ``checkpoint`` was written by a run with the same config."""
+    if "config" not in checkpoint:
+        raise CheckpointError("checkpoint has no saved config: it was not written by slr-warp's trainer")
+    saved = json.loads(checkpoint["config"])
+    diffs = [
+        d for d in config_differences(saved, to_dict(cfg)) if not d.startswith(RESUMABLE_CHANGES)
+    ]
+    if diffs:
+        listed = "\n  ".join(diffs[:20])
+        raise CheckpointError(
+            "the checkpoint comes from another configuration (saved != requested):\n  "
+            f"{listed}\nResume with the same flags as the original run (see config.json next to it)."
+        )

@@ -1,0 +1,53 @@
+"""On-device episode statistics: accumulated every step, read once per iteration."""
+
+from __future__ import annotations
+
+import torch
+
+
+class EpisodeStats:
+    """Running per-env return and length, and totals over the episodes finished this iteration.
+
+    ``update`` is pure tensor arithmetic on the env's device (no host sync); ``summary`` reads the
+    totals once and starts a new iteration.
+    """
+
+    def __init__(self, num_envs: int, term_names: tuple[str, ...], device: torch.device | str):
+        self.term_names = term_names
+        z = lambda *s: torch.zeros(*s, device=device)  # noqa: E731
+        self.episode_return = z(num_envs)
+        self.episode_length = z(num_envs)
+        self.finished = z(())
+        self.return_sum = z(())
+        self.length_sum = z(())
+        self.term_sum = z(len(term_names))
+        self.term_count = z(())
+
+    def update(self, reward: torch.Tensor, done: torch.Tensor, term_means: torch.Tensor, term_count: torch.Tensor):
+        """Add one step: ``reward``/``done`` (N,), per-term means of the episodes that ended (K,)."""
+        done_f = done.to(self.episode_return.dtype)
+        self.episode_return += reward
+        self.episode_length += 1.0
+        self.finished += done_f.sum()
+        self.return_sum += (self.episode_return * done_f).sum()
+        self.length_sum += (self.episode_length * done_f).sum()
+        count = term_count.to(self.term_sum.dtype).reshape(())
+        self.term_sum += term_means * count
+        self.term_count += count
+        self.episode_return *= 1.0 - done_f
+        self.episode_length *= 1.0 - done_f
+
+    def summary(self) -> dict[str, float]:
+        """Means over the episodes that finished since the last call (empty if none did)."""
+        finished = float(self.finished)
+        out: dict[str, float] = {}
+        if finished > 0:
+            out["episode/reward"] = float(self.return_sum) / finished
+            out["episode/length"] = float(self.length_sum) / finished
+        count = float(self.term_count)
+        if count > 0:
+            means = (self.term_sum / count).tolist()
+            out.update({f"episode/rew_{name}": value for name, value in zip(self.term_names, means)})
+        for t in (self.finished, self.return_sum, self.length_sum, self.term_sum, self.term_count):
+            t.zero_()
+        return out

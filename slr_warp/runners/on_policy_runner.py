@@ -1,0 +1,139 @@
+"""The training loop: collect under inference mode, compute returns, update, log, checkpoint."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import torch
+from rich.console import Console
+
+from slr_warp.algorithms.factory import build_algorithm, build_storage
+from slr_warp.envs.reward_config import REWARD_TERMS
+from slr_warp.runners import checkpoint as ckpt
+from slr_warp.runners.config import TrainConfig, to_json
+from slr_warp.runners.episode_stats import EpisodeStats
+
+
+class OnPolicyRunner:
+    """Trains ``cfg.algorithm`` on ``env`` and writes TensorBoard logs and checkpoints to ``log_dir``."""
+
+    def __init__(self, env, cfg: TrainConfig, log_dir: str | Path, console: Console | None = None):
+        self.env = env
+        self.cfg = cfg
+        self.log_dir = Path(log_dir)
+        self.device = torch.device(env.device)
+        self.console = console or Console()
+        a = cfg.algorithm
+        self.uses_history = a.method == "slr"
+        self.alg = build_algorithm(a, env.num_obs, env.num_actions, env.history_length, self.device)
+        self.storage = build_storage(a, env.num_envs, env.num_obs, env.num_actions, env.history_length, self.device)
+        self.stats = EpisodeStats(env.num_envs, REWARD_TERMS, self.device)
+        self.iteration = 0
+        self._writer = None
+
+    # ------------------------------------------------------------------ logging
+    @property
+    def writer(self):
+        if self._writer is None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._writer = SummaryWriter(log_dir=str(self.log_dir))
+        return self._writer
+
+    def _synchronize(self) -> None:
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+
+    # ------------------------------------------------------------------ loop
+    def collect(self) -> None:
+        """Fill the rollout storage with ``num_steps_per_env`` steps of every env."""
+        env, policy, storage = self.env, self.alg.policy, self.storage
+        history_in = lambda: env.history_t if self.uses_history else None  # noqa: E731
+        with torch.inference_mode():
+            for _ in range(storage.num_steps):
+                obs, hist = env.obs_t, history_in()
+                step = policy.act(obs, hist)
+                storage.add_policy_step(obs, hist, step.actions, step.log_prob, step.value, step.mean, step.std)
+                _, reward, done, info = env.step(step.actions)
+                storage.add_env_step(reward, done, info["time_out"], info["history"] if self.uses_history else None)
+                self.stats.update(reward, done, env.episode_reward_means_t, env.episode_reset_count_t)
+            self.alg.compute_returns(storage, env.obs_t, history_in())
+
+    def learn(self, num_iterations: int) -> list[dict[str, float]]:
+        """Run ``num_iterations`` more iterations; returns each iteration's logged scalars."""
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        ckpt.write_text_atomic(self.log_dir / "config.json", to_json(self.cfg))
+        history = []
+        start = time.perf_counter()
+        first = self.iteration
+        last = self.iteration + num_iterations
+        steps_per_iteration = self.storage.num_steps * self.env.num_envs
+        for _ in range(num_iterations):
+            t0 = time.perf_counter()
+            self.collect()
+            self._synchronize()
+            t1 = time.perf_counter()
+            losses = self.alg.update(self.storage)
+            self._synchronize()
+            t2 = time.perf_counter()
+            self.iteration += 1
+            scalars = {f"loss/{k}": v for k, v in losses.items() if k != "lr"}
+            scalars["train/learning_rate"] = losses["lr"]
+            scalars["train/action_std"] = float(self.alg.policy.action_std.detach().mean())
+            scalars.update(self.stats.summary())
+            scalars["perf/collection_time"] = t1 - t0
+            scalars["perf/learning_time"] = t2 - t1
+            scalars["perf/env_steps_per_s"] = steps_per_iteration / (t2 - t0)
+            scalars["train/diverged_worlds"] = float(self.env.diverged_count_t[0])
+            level = self.env.mean_terrain_level()
+            if level is not None:
+                scalars["terrain/mean_level"] = level
+            for key, value in scalars.items():
+                self.writer.add_scalar(key, value, self.iteration)
+            history.append(scalars)
+            self._print(scalars, first, last, time.perf_counter() - start)
+            if self.iteration % self.cfg.runner.save_interval == 0 or self.iteration == last:
+                self.save(self.log_dir / f"model_{self.iteration}.pt")
+        self.writer.flush()
+        return history
+
+    def _print(self, s: dict[str, float], first: int, last: int, elapsed: float) -> None:
+        done = self.iteration - first
+        eta = elapsed / max(done, 1) * (last - self.iteration)
+        reward = s.get("episode/reward", float("nan"))
+        length = s.get("episode/length", float("nan"))
+        level = s.get("terrain/mean_level")
+        level_text = f" level {level:4.2f}" if level is not None else ""
+        self.console.print(
+            f"[bold]it {self.iteration:>5}/{last}[/bold]  {s['perf/env_steps_per_s']:>9.0f} steps/s  "
+            f"reward {reward:8.3f}  ep len {length:6.1f}{level_text}  "
+            f"value {s['loss/value']:.4f}  surr {s['loss/surrogate']:+.4f}  "
+            f"std {s['train/action_std']:.3f}  ETA {eta:6.0f} s",
+            highlight=False,
+        )
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self, path: str | Path) -> None:
+        """Everything needed to continue exactly: model, optimiser, lr, iteration, RNG, env state."""
+        payload = {
+            "iteration": self.iteration,
+            "config": to_json(self.cfg),
+            "algorithm": self.alg.state_dict(),
+            "env": self.env.state_dict(),
+            "rng": {"torch": torch.get_rng_state()},
+        }
+        if self.device.type == "cuda":
+            payload["rng"]["cuda"] = torch.cuda.get_rng_state(self.device)
+        ckpt.write_atomic(Path(path), payload)
+
+    def load(self, path: str | Path) -> None:
+        """Resume from a checkpoint written by :meth:`save` for the same configuration."""
+        state = ckpt.read(Path(path), map_location=self.device)
+        ckpt.check_compatible(state, self.cfg)
+        self.alg.load_state_dict(state["algorithm"])
+        self.env.load_state_dict(state["env"])
+        torch.set_rng_state(state["rng"]["torch"].cpu())
+        if "cuda" in state["rng"] and self.device.type == "cuda":
+            torch.cuda.set_rng_state(state["rng"]["cuda"].cpu(), self.device)
+        self.iteration = int(state["iteration"])

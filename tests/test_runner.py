@@ -1,0 +1,99 @@
+"""A few CPU training iterations: TensorBoard events, checkpoints, exact resume, CLI errors."""
+
+import json
+
+import pytest
+import torch
+
+from slr_warp.cli.train import main as train_main
+from slr_warp.envs.factory import make_env
+from slr_warp.runners import checkpoint as ckpt
+from slr_warp.runners.config import from_dict, to_dict, train_config
+from slr_warp.runners.on_policy_runner import OnPolicyRunner
+
+
+def small_config(algo="slr"):
+    cfg = train_config(algo, num_envs=4, seed=7)
+    cfg.algorithm.ppo.num_steps_per_env = 8
+    cfg.runner.save_interval = 1
+    return cfg
+
+
+def make_runner(cfg, log_dir):
+    torch.manual_seed(cfg.seed)
+    return OnPolicyRunner(make_env(cfg, "cpu"), cfg, log_dir)
+
+
+def test_config_round_trips_through_json():
+    cfg = small_config()
+    again = from_dict(json.loads(json.dumps(to_dict(cfg))))
+    assert to_dict(again) == to_dict(cfg)
+    assert again.env.commands.lin_vel_x == cfg.env.commands.lin_vel_x  # tuples stay tuples
+
+
+@pytest.mark.parametrize("algo", ["slr", "ppo"])
+def test_training_writes_events_and_checkpoints_and_resumes_exactly(tmp_path, algo):
+    cfg = small_config(algo)
+    run = tmp_path / "run"
+    runner = make_runner(cfg, run)
+    history = runner.learn(2)
+    assert len(history) == 2
+    for scalars in history:
+        for key in ("loss/surrogate", "loss/value", "loss/entropy", "train/learning_rate", "perf/env_steps_per_s"):
+            assert key in scalars and scalars[key] == scalars[key]  # present and not NaN
+    if algo == "slr":
+        assert "loss/slr/triplet" in history[0] or any(k.startswith("loss/slr/") for k in history[0])
+    assert list(run.glob("events.out.tfevents.*")), "TensorBoard events must be written"
+    assert (run / "model_1.pt").is_file() and (run / "model_2.pt").is_file()
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["algo"] == algo and saved["env"]["num_envs"] == 4
+    assert not list(run.glob("*.tmp")), "no temporary files left behind"
+
+    resumed = make_runner(cfg, tmp_path / "resumed")
+    torch.manual_seed(12345)  # resuming restores the RNG: the seed here must not matter
+    resumed.load(run / "model_1.pt")
+    assert resumed.iteration == 1
+    again = resumed.learn(1)
+    assert resumed.iteration == 2
+    for key, value in history[1].items():
+        if key.startswith("loss/"):
+            assert again[0][key] == pytest.approx(value, rel=1e-4, abs=1e-6), key
+
+
+def test_checkpoint_from_another_config_is_refused(tmp_path):
+    cfg = small_config("slr")
+    runner = make_runner(cfg, tmp_path / "a")
+    runner.learn(1)
+    other = small_config("slr")
+    other.algorithm.network.latent_dim = 16
+    with pytest.raises(ckpt.CheckpointError, match="latent_dim"):
+        ckpt.check_compatible(ckpt.read(tmp_path / "a" / "model_1.pt"), other)
+
+
+def test_unreadable_checkpoint_is_a_clear_error(tmp_path):
+    bad = tmp_path / "model_3.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(ckpt.CheckpointError, match="not a readable"):
+        ckpt.read(bad)
+    with pytest.raises(ckpt.CheckpointError, match="does not exist"):
+        ckpt.read(tmp_path / "missing.pt")
+
+
+def test_cli_rejects_unknown_flags_and_missing_gpu(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        train_main(["--num-env", "4"])
+    assert exit_info.value.code == 2
+    assert "unrecognized arguments" in capsys.readouterr().err
+    if not torch.cuda.is_available():
+        assert train_main(["--device", "cuda", "--num-envs", "4"]) == 2
+        assert "--device cpu" in capsys.readouterr().err
+
+
+def test_cli_resume_with_other_flags_is_refused(tmp_path, capsys):
+    run = tmp_path / "cli"
+    args = ["--device", "cpu", "--num-envs", "2", "--max-iterations", "1", "--log-dir", str(run)]
+    assert train_main(args) == 0
+    assert (run / "model_1.pt").is_file()
+    code = train_main(["--device", "cpu", "--num-envs", "3", "--max-iterations", "2", "--resume", str(run / "model_1.pt")])
+    assert code == 2
+    assert "another configuration" in capsys.readouterr().err
