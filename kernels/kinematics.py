@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import warp as wp
 
+from .terrain_height import terrain_height_at
+
 
 @wp.kernel
 def joint_state_kernel(
@@ -71,3 +73,19 @@ def base_height_kernel(
     """Base height [m] above a flat ground at z = 0; launch dim N."""
     env = wp.tid()
     base_height[env] = base_pos[env][2]
+
+
+@wp.kernel
+def base_height_terrain_kernel(
+    heights: wp.array2d[wp.float32],
+    origin_x: float,
+    origin_y: float,
+    inv_scale: float,
+    base_pos: wp.array[wp.vec3],
+    # outputs
+    base_height: wp.array[float],
+):
+    """Base height [m] above the heightfield directly below it (bilinear); launch dim N."""
+    env = wp.tid()
+    p = base_pos[env]
+    base_height[env] = p[2] - terrain_height_at(heights, origin_x, origin_y, inv_scale, p[0], p[1])

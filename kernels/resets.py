@@ -182,3 +182,14 @@ def shift_actions_kernel(
     elif shift != 0:
         actions_prev2[env, j] = actions_prev[env, j]
         actions_prev[env, j] = actions[env, j]
+
+
+@wp.kernel
+def done_mask_kernel(
+    done: wp.array[wp.int32],
+    # outputs
+    world_mask: wp.array[wp.bool],
+):
+    """Boolean copy of ``done`` (num_envs) into ``world_mask`` (num_envs + 1); dim num_envs."""
+    env = wp.tid()
+    world_mask[env] = done[env] != 0

@@ -20,7 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="cuda", help="cpu, cuda or cuda:N (default: cuda)")
     p.add_argument("--max-iterations", type=int, default=None, help="PPO iterations to run (default: 6000)")
     p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--terrain", default="plane", help="terrain: plane (default)")
+    p.add_argument("--terrain", default="rough", help="plane, rough (default), flat, all-types, analysis, or a .usda/.usdc scene from slr-terrain")
     p.add_argument("--algo", default="slr", choices=sorted(ALGORITHMS), help="method (default: slr)")
     p.add_argument("--log-dir", default=None, help="run directory (default: runs/<algo>_<time>)")
     p.add_argument("--resume", default=None, help="checkpoint (model_N.pt) to continue from")

@@ -83,6 +83,11 @@ class Go2Env:
             self.state_0 = self.model.state()
             self.state_1 = self.model.state()
             self.control = self.model.control()
+            if terrain is not None:
+                terrain.setup(
+                    self.num_envs, self.device, episode_length_s=cfg.episode_length_s, seed=cfg.seed,
+                    body_stride=self.layout.body_stride, base_body=self.layout.base_body,
+                )
             self._allocate()
             self.trunk_geom = trunk_geom_mask(self.solver, self.layout, self.device)
             self.graph = None
@@ -117,7 +122,10 @@ class Go2Env:
         self.projected_gravity = zeros(n, wp.vec3)
         self.commands = zeros(n, wp.vec3)
         self.heading_target = zeros(n)
-        self.spawn_origin = wp.array(self._spawn_origins(), dtype=wp.vec3, device=d)
+        if self.terrain is None:
+            self.spawn_origin = zeros(n, wp.vec3)
+        else:
+            self.spawn_origin = self.terrain.env_origins
 
         self.joint_pos = zeros((n, ACTION_DIM))
         self.joint_vel = zeros((n, ACTION_DIM))
@@ -154,17 +162,13 @@ class Go2Env:
         self.terminated_t = t(self.terminated)
         self.episode_step_t = t(self.episode_step)
         self.commands_t = t(self.commands)
+        self.commands_2d = wp.from_torch(self.commands_t)
         self.base_lin_vel_t = t(self.base_lin_vel_b)
         self.base_ang_vel_t = t(self.base_ang_vel_b)
         self.diverged_count_t = t(self.diverged_count)
         self.reward_terms_t = t(self.reward_computer.term_values)
         self.episode_reward_means_t = t(self.reward_computer.episode_term_means)
         self.episode_reset_count_t = t(self.reward_computer.reset_count)
-
-    def _spawn_origins(self) -> np.ndarray:
-        if self.terrain is None:
-            return np.zeros((self.num_envs, 3), dtype=np.float32)
-        return np.asarray(self.terrain.env_origins(self.num_envs), dtype=np.float32)
 
     # ------------------------------------------------------------------ stepping
     def _physics(self) -> None:
@@ -237,7 +241,15 @@ class Go2Env:
             ],
             outputs=[self.foot_pos_w, self.foot_pos_b, self.foot_vel_b],
         )
-        wp.launch(kin_k.base_height_kernel, dim=self.num_envs, inputs=[self.base_pos], outputs=[self.base_height])
+        if self.terrain is None:
+            wp.launch(kin_k.base_height_kernel, dim=self.num_envs, inputs=[self.base_pos], outputs=[self.base_height])
+        else:
+            wp.launch(
+                kin_k.base_height_terrain_kernel,
+                dim=self.num_envs,
+                inputs=[*self.terrain.grid.kernel_args(), self.base_pos],
+                outputs=[self.base_height],
+            )
 
     def _rewards(self) -> None:
         """Reward of the step just simulated (before resets), per-term episode sums for logging."""
@@ -259,12 +271,16 @@ class Go2Env:
         )
         self.reward_computer.reset_episode_sums(self.done, self.cfg.episode_length_s)
 
-    def _reset_done(self, shift_actions: bool) -> None:
+    def _reset_done(self, shift_actions: bool, curriculum: bool) -> None:
         """Re-initialise the worlds flagged in ``done`` and clear their solver buffers.
 
-        With ``shift_actions`` the action history of the other worlds moves on by one step.
+        With ``shift_actions`` the action history of the other worlds moves on by one step; with
+        ``curriculum`` the terrain curriculum moves the finished worlds up or down a level first.
         """
         lay, init = self.layout, self.cfg.init_state
+        if curriculum and self.terrain is not None:
+            wp.launch(reset_k.done_mask_kernel, dim=self.num_envs, inputs=[self.done], outputs=[self.world_mask])
+            self.terrain.update_curriculum(self.world_mask[: self.num_envs], self.state_0.body_q, self.commands_2d)
         wp.launch(
             reset_k.shift_actions_kernel,
             dim=(self.num_envs, ACTION_DIM),
@@ -327,7 +343,7 @@ class Go2Env:
         self._kinematics()
         self._terminations()
         self._rewards()
-        self._reset_done(shift_actions=True)
+        self._reset_done(shift_actions=True, curriculum=True)
         self._observe()
 
     def _warm_up(self) -> None:
@@ -392,7 +408,7 @@ class Go2Env:
                 if m.shape != self.done_t.shape:
                     raise ValueError(f"mask must have shape {tuple(self.done_t.shape)}, got {tuple(m.shape)}")
                 self.done_t.copy_(m)
-            self._reset_done(shift_actions=False)
+            self._reset_done(shift_actions=False, curriculum=False)
             self._observe(only_reset=True)
             self.done.zero_()
         return self.obs_t, self.history_t
@@ -438,7 +454,9 @@ class Go2Env:
 
     def mean_terrain_level(self) -> float | None:
         """Mean curriculum level over envs (host sync), or None on terrain without levels."""
-        return None
+        if self.terrain is None or not self.terrain.use_curriculum:
+            return None
+        return self.terrain.mean_level()
 
     def diverged_worlds(self) -> int:
         """Number of world resets caused by non-finite or exploding state so far (host sync)."""

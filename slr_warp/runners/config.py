@@ -31,13 +31,13 @@ class TrainConfig:
 
     algo: str = "slr"
     seed: int = 1
-    terrain: str = "plane"
+    terrain: str = "rough"
     env: EnvConfig = field(default_factory=go2_env)
     algorithm: AlgorithmConfig = field(default_factory=slr_paper)
     runner: RunnerConfig = field(default_factory=RunnerConfig)
 
 
-def train_config(algo: str = "slr", num_envs: int = 4096, seed: int = 1, terrain: str = "plane") -> TrainConfig:
+def train_config(algo: str = "slr", num_envs: int = 4096, seed: int = 1, terrain: str = "rough") -> TrainConfig:
     """A run with the paper's defaults for method ``algo``."""
     if algo not in ALGORITHMS:
         raise ValueError(f"unknown --algo '{algo}': choose one of {', '.join(ALGORITHMS)}")

@@ -1,0 +1,147 @@
+"""Throughput benchmark: ``python -m slr_warp.bench --device cuda --num-envs 1024 4096``.
+
+For each env count it measures, in env-steps/s (one env step = ``decimation`` physics steps of
+every world): physics only (the solver substeps, graph-captured), the full env step eagerly and
+replayed as a graph, a rollout with policy inference, and whole training iterations (collection +
+learning). It prints a table with the device name and writes JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+
+import torch
+import warp as wp
+
+from slr_warp.envs.device import resolve_device
+from slr_warp.envs.factory import make_env
+from slr_warp.runners.config import train_config
+from slr_warp.runners.on_policy_runner import OnPolicyRunner
+
+
+def _sync(device: str) -> None:
+    wp.synchronize_device(device)
+    if device.startswith("cuda"):
+        torch.cuda.synchronize(device)
+
+
+def _rate(fn, steps: int, num_envs: int, device: str) -> float:
+    fn()  # warm-up
+    _sync(device)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        fn()
+    _sync(device)
+    return steps * num_envs / (time.perf_counter() - t0)
+
+
+def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: str, algo: str) -> dict:
+    cfg = train_config(algo, num_envs=num_envs, terrain=terrain)
+    env = make_env(cfg, device)
+    out = {"num_envs": num_envs, "terrain": terrain, "algo": algo}
+    zeros = torch.zeros(num_envs, env.num_actions, device=env.obs_t.device)
+
+    # physics only: the solver substeps (and nothing else), captured
+    with wp.ScopedDevice(env.device):
+        def physics():
+            for _ in range(env.cfg.decimation):
+                env.solver.step(env.state_0, env.state_1, env.control, None, env.cfg.sim_dt)
+                env.state_0, env.state_1 = env.state_1, env.state_0
+
+        physics()
+        with wp.ScopedCapture(device=env.device) as cap:
+            physics()
+        out["physics_steps_per_s"] = _rate(lambda: wp.capture_launch(cap.graph), steps, num_envs, device)
+    env.reset()
+    graph = env.graph
+    out["env_steps_per_s_graph"] = _rate(lambda: env.step(zeros), steps, num_envs, device)
+    env.graph = None
+    out["env_steps_per_s_eager"] = _rate(lambda: env.step(zeros), max(steps // 4, 2), num_envs, device)
+    env.graph = graph
+    out["env_overhead_vs_physics"] = out["physics_steps_per_s"] / out["env_steps_per_s_graph"] - 1.0
+
+    runner = OnPolicyRunner(env, cfg, log_dir="/tmp/slr_bench")
+    policy = runner.alg.policy
+
+    def rollout_step():
+        with torch.inference_mode():
+            hist = env.history_t if runner.uses_history else None
+            step = policy.act(env.obs_t, hist)
+            env.step(step.actions)
+
+    out["rollout_steps_per_s"] = _rate(rollout_step, steps, num_envs, device)
+    if device.startswith("cuda"):
+        torch.cuda.reset_peak_memory_stats(device)
+    collect, learn = 0.0, 0.0
+    runner.collect()
+    runner.alg.update(runner.storage)  # warm-up iteration
+    for _ in range(iterations):
+        _sync(device)
+        t0 = time.perf_counter()
+        runner.collect()
+        _sync(device)
+        t1 = time.perf_counter()
+        runner.alg.update(runner.storage)
+        _sync(device)
+        collect += t1 - t0
+        learn += time.perf_counter() - t1
+    samples = iterations * runner.storage.num_steps * num_envs
+    out["train_steps_per_s"] = samples / (collect + learn)
+    out["collection_s_per_iteration"] = collect / iterations
+    out["learning_s_per_iteration"] = learn / iterations
+    if device.startswith("cuda"):
+        out["peak_gpu_memory_gib"] = torch.cuda.max_memory_allocated(device) / 2**30
+        out["warp_mempool_gib"] = wp.get_mempool_used_mem_current(device) / 2**30
+    return out
+
+
+def device_name(device: str) -> str:
+    if device.startswith("cuda"):
+        return torch.cuda.get_device_name(device)
+    return f"CPU ({platform.processor() or platform.machine()})"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m slr_warp.bench", description=__doc__, allow_abbrev=False)
+    p.add_argument("--device", default="cuda")
+    p.add_argument("--num-envs", type=int, nargs="+", default=[1024, 4096, 8192, 16384])
+    p.add_argument("--terrain", nargs="+", default=["plane"])
+    p.add_argument("--algo", default="slr")
+    p.add_argument("--steps", type=int, default=200, help="env steps per timing")
+    p.add_argument("--iterations", type=int, default=3, help="training iterations timed")
+    p.add_argument("--json", default=None, help="write the results here")
+    args = p.parse_args(argv)
+    device = resolve_device(args.device)
+    results = {"device": device_name(device), "date": time.strftime("%Y-%m-%d"), "command": " ".join(sys.argv), "runs": []}
+    for terrain in args.terrain:
+        for n in args.num_envs:
+            r = bench_one(n, device, args.steps, args.iterations, terrain, args.algo)
+            results["runs"].append(r)
+            print(json.dumps(r), flush=True)
+    print(format_table(results))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=2)
+    return 0
+
+
+def format_table(results: dict) -> str:
+    head = ("| terrain | envs | physics | env (graph) | env (eager) | env overhead | rollout | train | "
+            "collect s/it | learn s/it |")
+    lines = [f"Device: {results['device']} ({results['date']})", "", head, "|" + "---|" * 10]
+    for r in results["runs"]:
+        lines.append(
+            f"| {r['terrain']} | {r['num_envs']} | {r['physics_steps_per_s']:,.0f} | {r['env_steps_per_s_graph']:,.0f} | "
+            f"{r['env_steps_per_s_eager']:,.0f} | {100 * r['env_overhead_vs_physics']:.1f}% | "
+            f"{r['rollout_steps_per_s']:,.0f} | {r['train_steps_per_s']:,.0f} | "
+            f"{r['collection_s_per_iteration']:.3f} | {r['learning_s_per_iteration']:.3f} |"
+        )
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
