@@ -1,0 +1,243 @@
+"""Proximal policy optimisation with plug-in loss extensions.
+
+The update follows rsl_rl: clipped surrogate, clipped value loss, entropy bonus, an
+adaptive learning rate driven by the KL divergence between the rollout policy and the
+current one, gradient-norm clipping and a single Adam over every parameter.
+
+Methods that add a representation loss (SLR's triplet loss, an explicit estimator, ...)
+plug in as *extensions* instead of subclassing PPO. An extension is any object with
+
+* ``loss(batch: Batch, policy: nn.Module) -> tuple[Tensor, dict[str, Tensor | float]]``:
+  a scalar already multiplied by its own coefficient, added to the PPO loss, and scalars
+  to log (logged as ``"<extension name>/<key>"``, averaged over the minibatches);
+* ``state_dict() -> dict`` and ``load_state_dict(state: dict) -> None``;
+* optionally ``parameters() -> Iterable[nn.Parameter]`` for networks the extension owns
+  (they join the one optimiser; parameters already in the policy are not added twice).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import torch
+from torch import Tensor, nn
+
+from slr_warp.algorithms.config import PPOConfig
+from slr_warp.algorithms.storage import Batch, RolloutStorage
+
+
+@runtime_checkable
+class Extension(Protocol):
+    """A loss term that plugs into :class:`PPO` (see the module docstring)."""
+
+    def loss(self, batch: Batch, policy: nn.Module) -> tuple[Tensor, dict[str, Any]]: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
+
+
+def gaussian_kl(old_mean: Tensor, old_std: Tensor, mean: Tensor, std: Tensor) -> Tensor:
+    """KL(old || new) of diagonal Gaussians, summed over the action dims: (B, A) -> (B,)."""
+    return torch.sum(
+        torch.log(std / old_std)
+        + (old_std.square() + (old_mean - mean).square()) / (2.0 * std.square())
+        - 0.5,
+        dim=-1,
+    )
+
+
+def adaptive_learning_rate(
+    learning_rate: float,
+    kl: float,
+    desired_kl: float,
+    factor: float = 1.5,
+    lr_min: float = 1e-5,
+    lr_max: float = 1e-2,
+) -> float:
+    """rsl_rl's KL rule: divide by ``factor`` if kl > 2 * desired, multiply if
+    0 < kl < desired / 2, keep otherwise; the result is clamped to [lr_min, lr_max].
+
+    ``kl == 0`` (the first minibatch, where the policy still equals the rollout policy)
+    leaves the rate unchanged.
+    """
+    if kl > 2.0 * desired_kl:
+        learning_rate = learning_rate / factor
+    elif 0.0 < kl < desired_kl / 2.0:
+        learning_rate = learning_rate * factor
+    return min(max(learning_rate, lr_min), lr_max)
+
+
+def _normalize(values: Tensor, mean: Tensor, std: Tensor) -> Tensor:
+    return (values - mean) / (std + 1e-8)
+
+
+class PPO:
+    """PPO over a policy with the ``act/evaluate/value`` interface of ``networks.py``.
+
+    Args:
+        policy: :class:`~slr_warp.algorithms.networks.ActorCritic` or
+            :class:`~slr_warp.algorithms.networks.SLRActorCritic` (or alike).
+        cfg: hyper-parameters; paper defaults when ``None``.
+        extensions: name -> extension whose loss is added to the PPO loss.
+    """
+
+    def __init__(
+        self,
+        policy: nn.Module,
+        cfg: PPOConfig | None = None,
+        extensions: Mapping[str, Extension] | None = None,
+    ) -> None:
+        self.policy = policy
+        self.cfg = cfg or PPOConfig()
+        self.extensions: dict[str, Extension] = dict(extensions or {})
+        self.learning_rate = self.cfg.learning_rate
+        self.optimizer = torch.optim.Adam(
+            self._parameters(), lr=self.learning_rate, eps=self.cfg.adam_eps
+        )
+
+    def _parameters(self) -> list[nn.Parameter]:
+        params = list(self.policy.parameters())
+        seen = {id(p) for p in params}
+        for ext in self.extensions.values():
+            owned: Iterable[nn.Parameter] = ext.parameters() if hasattr(ext, "parameters") else ()
+            for p in owned:
+                if id(p) not in seen:
+                    params.append(p)
+                    seen.add(id(p))
+        return params
+
+    def _set_learning_rate(self, learning_rate: float) -> None:
+        self.learning_rate = learning_rate
+        for group in self.optimizer.param_groups:
+            group["lr"] = learning_rate
+
+    @torch.no_grad()
+    def compute_returns(self, storage: RolloutStorage, obs: Tensor, history: Tensor | None) -> None:
+        """Bootstrap with V(o_T, o^H_T) of the state after the last step and run GAE."""
+        last_values = self.policy.value(obs, history)
+        storage.compute_returns(last_values, self.cfg.gamma, self.cfg.lam)
+
+    def _ppo_loss(self, batch: Batch) -> tuple[Tensor, dict[str, Tensor]]:
+        cfg = self.cfg
+        ev = self.policy.evaluate(batch.obs, batch.history, batch.actions)
+        with torch.no_grad():
+            kl = gaussian_kl(batch.old_mean, batch.old_std, ev.mean, ev.std).mean()
+        if cfg.schedule == "adaptive":
+            self._set_learning_rate(
+                adaptive_learning_rate(
+                    self.learning_rate,
+                    float(kl),
+                    cfg.desired_kl,
+                    cfg.lr_factor,
+                    cfg.lr_min,
+                    cfg.lr_max,
+                )
+            )
+        ratio = torch.exp(ev.log_prob - batch.old_log_prob)
+        advantages = batch.advantages
+        surrogate = torch.max(
+            -advantages * ratio,
+            -advantages * torch.clamp(ratio, 1.0 - cfg.clip_param, 1.0 + cfg.clip_param),
+        ).mean()
+        value_error = (ev.value - batch.returns).square()
+        if cfg.use_clipped_value_loss:
+            clipped = batch.old_values + (ev.value - batch.old_values).clamp(
+                -cfg.clip_param, cfg.clip_param
+            )
+            value_loss = torch.max(value_error, (clipped - batch.returns).square()).mean()
+        else:
+            value_loss = value_error.mean()
+        entropy = ev.entropy.mean()
+        loss = surrogate + cfg.value_loss_coef * value_loss - cfg.entropy_coef * entropy
+        with torch.no_grad():
+            clip_fraction = ((ratio - 1.0).abs() > cfg.clip_param).float().mean()
+        logs = {
+            "surrogate": surrogate.detach(),
+            "value": value_loss.detach(),
+            "entropy": entropy.detach(),
+            "kl": kl,
+            "clip_fraction": clip_fraction,
+        }
+        return loss, logs
+
+    def update(
+        self, storage: RolloutStorage, generator: torch.Generator | None = None
+    ) -> dict[str, float]:
+        """Run ``num_learning_epochs x num_mini_batches`` gradient steps on a full rollout
+        whose returns are computed, then clear the storage.
+
+        Returns the mean over minibatches of ``surrogate``, ``value``, ``entropy``, ``kl``,
+        ``clip_fraction`` and every extension's ``"<name>/<key>"``, plus the final ``lr``.
+        """
+        cfg = self.cfg
+        adv_mean = adv_std = None
+        if cfg.advantage_normalization == "batch":
+            adv_mean, adv_std = storage.advantages.mean(), storage.advantages.std()
+        sums: dict[str, Tensor | float] = {}
+        count = 0
+        params = [p for group in self.optimizer.param_groups for p in group["params"]]
+        for batch in storage.minibatches(cfg.num_mini_batches, cfg.num_learning_epochs, generator):
+            if cfg.advantage_normalization == "batch":
+                batch = dataclasses.replace(
+                    batch, advantages=_normalize(batch.advantages, adv_mean, adv_std)
+                )
+            elif cfg.advantage_normalization == "minibatch":
+                adv = batch.advantages
+                batch = dataclasses.replace(
+                    batch, advantages=_normalize(adv, adv.mean(), adv.std())
+                )
+            loss, logs = self._ppo_loss(batch)
+            for name, ext in self.extensions.items():
+                ext_loss, ext_logs = ext.loss(batch, self.policy)
+                loss = loss + ext_loss
+                logs.update({f"{name}/{key}": value for key, value in ext_logs.items()})
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
+            self.optimizer.step()
+            for key, value in logs.items():
+                value = value.detach() if isinstance(value, Tensor) else value
+                sums[key] = sums.get(key, 0.0) + value
+            count += 1
+        storage.clear()
+        means = {key: float(value) / count for key, value in sums.items()}
+        means["lr"] = self.learning_rate
+        return means
+
+    def state_dict(self) -> dict[str, Any]:
+        """Model, optimiser, learning rate and each extension's state."""
+        return {
+            "model": self.policy.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "learning_rate": self.learning_rate,
+            "extensions": {name: ext.state_dict() for name, ext in self.extensions.items()},
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any], load_optimizer: bool = True) -> None:
+        """Inverse of :meth:`state_dict`; ``load_optimizer=False`` restores the model only."""
+        self.policy.load_state_dict(state["model"])
+        for name, ext in self.extensions.items():
+            if name in state.get("extensions", {}):
+                ext.load_state_dict(state["extensions"][name])
+        if load_optimizer:
+            self.optimizer.load_state_dict(state["optimizer"])
+            self._set_learning_rate(float(state["learning_rate"]))
+
+    def save(self, path: str | Path, **extra: Any) -> None:
+        """Write :meth:`state_dict` (plus ``extra`` entries, e.g. the iteration) to ``path``."""
+        torch.save({**self.state_dict(), **extra}, path)
+
+    def load(
+        self,
+        path: str | Path,
+        map_location: str | torch.device | None = None,
+        load_optimizer: bool = True,
+    ) -> dict[str, Any]:
+        """Read a file written by :meth:`save`; returns the whole dict (for ``extra``)."""
+        state = torch.load(path, map_location=map_location, weights_only=True)
+        self.load_state_dict(state, load_optimizer=load_optimizer)
+        return state

@@ -1,0 +1,182 @@
+"""PPO: KL-adaptive learning rate, the update on random data, save/load, reproducibility."""
+
+import math
+
+import pytest
+import torch
+
+from slr_warp.algorithms.config import AlgorithmConfig, NetworkConfig, PPOConfig, SLRConfig
+from slr_warp.algorithms.factory import build_algorithm, build_storage
+from slr_warp.algorithms.ppo import PPO, adaptive_learning_rate, gaussian_kl
+from slr_warp.algorithms.storage import RolloutStorage
+
+SMALL = NetworkConfig(
+    actor_hidden_dims=(16,),
+    critic_hidden_dims=(16,),
+    encoder_hidden_dims=(16,),
+    transition_hidden_dims=(16,),
+    latent_dim=4,
+)
+OBS, ACT, HIST, ENVS, STEPS = 5, 2, 3, 8, 4
+
+
+def test_adaptive_learning_rate_cases_and_clamping():
+    desired = 0.01
+    assert adaptive_learning_rate(1e-3, 0.05, desired) == pytest.approx(
+        1e-3 / 1.5
+    )  # kl > 2 * desired
+    assert adaptive_learning_rate(1e-3, 0.001, desired) == pytest.approx(1.5e-3)  # kl < desired / 2
+    assert adaptive_learning_rate(1e-3, 0.01, desired) == 1e-3  # in between: unchanged
+    assert adaptive_learning_rate(1e-3, 0.0, desired) == 1e-3  # unchanged policy: unchanged
+    assert adaptive_learning_rate(1.2e-5, 0.05, desired) == 1e-5  # 8e-6 clamped up
+    assert adaptive_learning_rate(8e-3, 0.001, desired) == 1e-2  # 1.2e-2 clamped down
+
+
+def test_gaussian_kl_by_hand():
+    # one dim: KL(N(0,1) || N(1,2)) = log 2 + (1 + 1) / (2 * 4) - 0.5 = log 2 - 0.25
+    kl = gaussian_kl(
+        torch.tensor([[0.0]]), torch.tensor([[1.0]]), torch.tensor([[1.0]]), torch.tensor([[2.0]])
+    )
+    assert kl.item() == pytest.approx(math.log(2.0) - 0.25)
+    same = gaussian_kl(torch.zeros(3, 2), torch.ones(3, 2), torch.zeros(3, 2), torch.ones(3, 2))
+    assert torch.equal(same, torch.zeros(3))
+
+
+def _cfg(method="slr") -> AlgorithmConfig:
+    return AlgorithmConfig(
+        method=method,
+        network=SMALL,
+        ppo=PPOConfig(num_steps_per_env=STEPS, num_mini_batches=2, num_learning_epochs=2),
+        slr=SLRConfig(),
+    )
+
+
+def _fill(ppo: PPO, storage: RolloutStorage, seed: int = 0) -> None:
+    """A random rollout through the policy, with one termination and one time-out per step,
+    collected under inference mode as the runner does."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.inference_mode():
+        obs = torch.randn(ENVS, OBS, generator=g)
+        history = torch.randn(ENVS, HIST, OBS, generator=g)
+        for t in range(STEPS):
+            step = ppo.policy.act(obs, history)
+            storage.add_policy_step(
+                obs, history, step.actions, step.log_prob, step.value, step.mean, step.std
+            )
+            obs = torch.randn(ENVS, OBS, generator=g)
+            history = torch.cat((history[:, 1:], obs[:, None]), dim=1)
+            dones = torch.zeros(ENVS, dtype=torch.bool)
+            time_outs = torch.zeros(ENVS, dtype=torch.bool)
+            dones[t % ENVS] = True
+            dones[(t + 3) % ENVS] = time_outs[(t + 3) % ENVS] = True
+            storage.add_env_step(torch.randn(ENVS, generator=g), dones, time_outs, history)
+        ppo.compute_returns(storage, obs, history)
+
+
+def _trained(method="slr", seed=0):
+    torch.manual_seed(seed)
+    cfg = _cfg(method)
+    ppo = build_algorithm(cfg, OBS, ACT, HIST)
+    storage = build_storage(cfg, ENVS, OBS, ACT, HIST)
+    _fill(ppo, storage, seed)
+    before = {k: v.clone() for k, v in ppo.policy.state_dict().items()}
+    logs = ppo.update(storage)
+    return ppo, before, logs
+
+
+@pytest.mark.parametrize("method", ["slr", "ppo"])
+def test_update_changes_parameters_and_logs_finite(method):
+    ppo, before, logs = _trained(method)
+    expected = {"surrogate", "value", "entropy", "kl", "clip_fraction", "lr"}
+    if method == "slr":
+        expected |= {
+            "slr/triplet",
+            "slr/positive_distance",
+            "slr/negative_distance",
+            "slr/valid_fraction",
+        }
+    assert set(logs) == expected
+    assert all(math.isfinite(v) for v in logs.values())
+    after = ppo.policy.state_dict()
+    for name in ("actor.0.weight", "critic.0.weight", "log_std"):
+        assert not torch.equal(before[name], after[name]), name
+    if method == "slr":
+        for name in ("encoder.0.weight", "transition.0.weight"):
+            assert not torch.equal(before[name], after[name]), name
+    assert 1e-5 <= logs["lr"] <= 1e-2
+
+
+def test_optimizer_holds_every_parameter_once():
+    ppo, _, _ = _trained()
+    params = [p for group in ppo.optimizer.param_groups for p in group["params"]]
+    assert len(params) == len(list(ppo.policy.parameters())) == len({id(p) for p in params})
+
+
+def test_save_load_round_trip(tmp_path):
+    ppo, _, _ = _trained(seed=0)
+    ppo.learning_rate = 3.3e-4  # make the learning rate distinctive
+    ppo.save(tmp_path / "model.pt", iteration=7)
+    torch.manual_seed(123)
+    fresh = build_algorithm(_cfg(), OBS, ACT, HIST)
+    assert not torch.equal(fresh.policy.encoder[0].weight, ppo.policy.encoder[0].weight)
+    state = fresh.load(tmp_path / "model.pt")
+    assert state["iteration"] == 7
+    assert fresh.learning_rate == 3.3e-4
+    assert all(g["lr"] == 3.3e-4 for g in fresh.optimizer.param_groups)
+    for (name, a), b in zip(
+        ppo.policy.state_dict().items(), fresh.policy.state_dict().values(), strict=True
+    ):
+        assert torch.equal(a, b), name
+    saved, loaded = ppo.optimizer.state_dict()["state"], fresh.optimizer.state_dict()["state"]
+    assert saved.keys() == loaded.keys()
+    for key in saved:
+        assert saved[key]["step"] == loaded[key]["step"]
+        assert torch.equal(saved[key]["exp_avg"], loaded[key]["exp_avg"])
+        assert torch.equal(saved[key]["exp_avg_sq"], loaded[key]["exp_avg_sq"])
+
+
+def test_seeded_update_is_reproducible():
+    first, _, logs_a = _trained(seed=3)
+    second, _, logs_b = _trained(seed=3)
+    assert logs_a == logs_b
+    for a, b in zip(
+        first.policy.state_dict().values(), second.policy.state_dict().values(), strict=True
+    ):
+        assert torch.equal(a, b)
+
+
+class _CountingExtension:
+    """A minimal extension with its own parameter, to check the plug-in protocol."""
+
+    def __init__(self):
+        self.weight = torch.nn.Parameter(torch.tensor(2.0))
+        self.calls = 0
+
+    def parameters(self):
+        return [self.weight]
+
+    def loss(self, batch, policy):
+        self.calls += 1
+        loss = self.weight.square() * batch.obs.square().mean()
+        return loss, {"penalty": loss.detach(), "constant": 1.0}
+
+    def state_dict(self):
+        return {"calls": self.calls}
+
+    def load_state_dict(self, state):
+        self.calls = state["calls"]
+
+
+def test_custom_extension_plugs_in():
+    torch.manual_seed(0)
+    cfg = _cfg("ppo")
+    ext = _CountingExtension()
+    ppo = build_algorithm(cfg, OBS, ACT, HIST)
+    ppo = PPO(ppo.policy, cfg.ppo, {"toy": ext})
+    storage = build_storage(cfg, ENVS, OBS, ACT, HIST)
+    _fill(ppo, storage)
+    logs = ppo.update(storage)
+    assert ext.calls == 4 and logs["toy/constant"] == 1.0 and logs["toy/penalty"] > 0.0
+    assert ext.weight.item() < 2.0  # the shared optimiser stepped the extension's parameter
+    assert ppo.state_dict()["extensions"] == {"toy": {"calls": 4}}
+    assert storage.step == 0  # update clears the rollout
