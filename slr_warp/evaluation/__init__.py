@@ -1,0 +1,1 @@
+"""Evaluation of trained policies: velocity-tracking metrics (LVTE, AVTE) and their tables."""

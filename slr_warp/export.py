@@ -1,0 +1,255 @@
+"""Export a trained policy for deployment: TorchScript, ONNX and a JSON description.
+
+The exported module takes only what the robot measures, the proprioceptive history
+``obs_history`` (B, H, 45) float32, oldest to newest (o_t is the last row), and returns joint
+position targets (B, 12) in radians, tree order::
+
+    targets = default_joint_pos + action_scale * clip(mean, -action_clip, action_clip)
+
+where ``mean`` is the actor's deterministic action: ``actor([o_t, encoder(o^H)])`` for SLR and
+``actor(o_t)`` for plain PPO. The critic and the SLR transition model are left out. With
+``raw_actions=True`` the module returns ``mean`` itself (B, 12), the quantity that the next
+observation's "last action" block holds.
+
+``export_policy`` writes ``<name>.pt``, ``<name>.onnx`` and ``<name>.json`` (joint orders, SDK
+index maps, default pose, observation layout and scales, gains, rates); the JSON text is also
+stored inside the TorchScript archive as the extra file ``metadata.json``.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic
+from slr_warp.envs.config import EnvConfig
+from slr_warp.envs.go2_env import observation_scales
+from slr_warp.robots import go2
+
+__all__ = [
+    "DeployablePolicy", "OBSERVATION_LAYOUT", "ONNX_OPSET", "export_policy", "method_name",
+    "policy_metadata",
+]
+
+ONNX_OPSET = 17
+"""ONNX opset of the exported graph."""
+
+INPUT_NAME = "obs_history"
+TARGETS_NAME = "joint_targets"
+ACTIONS_NAME = "actions"
+
+OBSERVATION_LAYOUT: tuple[tuple[str, int, str], ...] = (
+    ("base_ang_vel", 3, "base angular velocity in the base frame (rad/s) x scale"),
+    ("projected_gravity", 3, "unit gravity vector (0, 0, -1) rotated into the base frame"),
+    ("commands", 3, "commanded vx, vy (m/s) and yaw rate (rad/s) x scale"),
+    ("joint_pos", 12, "joint position minus default_joint_pos (rad) x scale, tree order"),
+    ("joint_vel", 12, "joint velocity (rad/s) x scale, tree order"),
+    ("last_action", 12, "previous raw policy action (before clip and scale), tree order"),
+)
+"""Blocks of o_t in order: (name, size, meaning); 45 values in all."""
+
+
+def method_name(policy: nn.Module) -> str:
+    """``"slr"`` for :class:`SLRActorCritic`, ``"ppo"`` for :class:`ActorCritic`."""
+    if isinstance(policy, SLRActorCritic):
+        return "slr"
+    if isinstance(policy, ActorCritic):
+        return "ppo"
+    raise TypeError(f"cannot export a {type(policy).__name__}: expected SLRActorCritic or ActorCritic")
+
+
+class DeployablePolicy(nn.Module):
+    """Proprioception in, joint targets (or raw actions) out; a copy of the actor (and encoder).
+
+    Args:
+        policy: a trained :class:`SLRActorCritic` or :class:`ActorCritic`; it is copied, never
+            modified.
+        default_joint_pos: (12,) nominal joint angles (rad), tree order.
+        action_scale: rad per unit action.
+        action_clip: actions are clipped to [-action_clip, action_clip] before scaling.
+        history_length: rows H of ``obs_history``; must match an SLR encoder's input.
+        raw_actions: return the actor's mean action (B, 12) instead of joint targets.
+    """
+
+    def __init__(
+        self,
+        policy: nn.Module,
+        default_joint_pos: Tensor | Any,
+        action_scale: float,
+        action_clip: float,
+        history_length: int,
+        *,
+        raw_actions: bool = False,
+    ) -> None:
+        super().__init__()
+        self.method = method_name(policy)
+        self.obs_dim = int(policy.obs_dim)
+        self.action_dim = int(policy.action_dim)
+        self.history_length = int(history_length)
+        if self.method == "slr" and policy.history_length != self.history_length:
+            raise ValueError(
+                f"the encoder reads {policy.history_length} observations, history_length is {history_length}"
+            )
+        device = policy.log_std.device
+        self.actor = _frozen_copy(policy.actor)
+        self.encoder = _frozen_copy(policy.encoder) if self.method == "slr" else None
+        if isinstance(default_joint_pos, Tensor):
+            default = default_joint_pos.detach().to(device, torch.float32).reshape(-1)
+        else:
+            default = torch.from_numpy(np.array(default_joint_pos, dtype=np.float32).reshape(-1)).to(device)
+        if default.numel() != self.action_dim:
+            raise ValueError(
+                f"default_joint_pos has {default.numel()} values, the policy {self.action_dim} actions"
+            )
+        self.register_buffer("default_joint_pos", default.clone())
+        self.action_scale = float(action_scale)
+        self.action_clip = float(action_clip)
+        self.raw_actions = bool(raw_actions)
+
+    @classmethod
+    def from_env_config(
+        cls, policy: nn.Module, env_cfg: EnvConfig, *, raw_actions: bool = False
+    ) -> DeployablePolicy:
+        """Wrap ``policy`` with the Go2 default pose and the action settings of ``env_cfg``."""
+        return cls(
+            policy, go2.DEFAULT_JOINT_POS, env_cfg.action_scale, env_cfg.action_clip,
+            env_cfg.observations.history_length, raw_actions=raw_actions,
+        )
+
+    @property
+    def output_name(self) -> str:
+        """Name of the output in the exported graph: ``joint_targets`` or ``actions``."""
+        return ACTIONS_NAME if self.raw_actions else TARGETS_NAME
+
+    def mean_action(self, obs_history: Tensor) -> Tensor:
+        """The actor's deterministic action (B, 12) from ``obs_history`` (B, H, 45)."""
+        obs = obs_history[:, -1, :]
+        if self.encoder is None:
+            return self.actor(obs)
+        latent = self.encoder(obs_history.flatten(1))
+        return self.actor(torch.cat((obs, latent), dim=-1))
+
+    def forward(self, obs_history: Tensor) -> Tensor:
+        """Joint targets (B, 12) in rad, tree order (raw actions with ``raw_actions``)."""
+        mean = self.mean_action(obs_history)
+        if self.raw_actions:
+            return mean
+        clipped = torch.clamp(mean, -self.action_clip, self.action_clip)
+        return self.default_joint_pos + self.action_scale * clipped
+
+
+def _frozen_copy(module: nn.Module) -> nn.Module:
+    """A deep copy in eval mode with gradients off (the original keeps training)."""
+    out = copy.deepcopy(module).float().eval()
+    out.requires_grad_(False)
+    return out
+
+
+def _floats(values: Any) -> list[float]:
+    """float32 values as the shortest decimals that read back to the same float32 (0.05, not
+    0.05000000074505806)."""
+    return [float(str(v)) for v in np.asarray(values, dtype=np.float32).reshape(-1)]
+
+
+def policy_metadata(module: DeployablePolicy, env_cfg: EnvConfig) -> dict[str, Any]:
+    """Everything a controller needs to run ``module`` on the robot, JSON-serialisable."""
+    scales, _ = observation_scales(env_cfg)
+    layout, start = [], 0
+    for block, size, meaning in OBSERVATION_LAYOUT:
+        stop = start + size
+        layout.append({
+            "name": block, "start": start, "stop": stop, "meaning": meaning,
+            "scale": _floats(scales[start:stop]),
+        })
+        start = stop
+    if start != module.obs_dim:
+        raise ValueError(f"observation layout has {start} values, the policy reads {module.obs_dim}")
+    joint_count = go2.NUM_JOINTS
+    return {
+        "format_version": 1,
+        "method": module.method,
+        "input": {
+            "name": INPUT_NAME, "shape": ["batch", module.history_length, module.obs_dim],
+            "dtype": "float32",
+            "meaning": "proprioceptive observations, oldest row first, o_t last; after a reset every "
+                       "row holds the first observation",
+        },
+        "output": {
+            "name": module.output_name, "shape": ["batch", module.action_dim], "dtype": "float32",
+            "meaning": "raw actions (before clip and scale), tree order" if module.raw_actions
+                       else "joint position targets (rad), tree order: default_joint_pos + "
+                            "action_scale * clip(action, -action_clip, action_clip)",
+        },
+        "joint_names": list(go2.JOINT_NAMES),
+        "sdk_joint_names": list(go2.SDK_JOINT_NAMES),
+        "sdk_from_tree": [int(i) for i in go2.SDK_FROM_TREE],
+        "tree_from_sdk": [int(i) for i in go2.TREE_FROM_SDK],
+        "index_maps_usage": "Gathers: x_sdk = x_tree[sdk_from_tree] turns the policy's targets (tree "
+                            "order) into motor_cmd order; x_tree = x_sdk[tree_from_sdk] turns LowState "
+                            "motor q/dq (SDK order) into the tree order of the observation.",
+        "default_joint_pos": _floats(module.default_joint_pos.cpu().numpy()),
+        "history_length": module.history_length,
+        "observation_dim": module.obs_dim,
+        "observation_layout": layout,
+        "observation_scales": _floats(scales),
+        "observation_clip": float(env_cfg.observations.clip),
+        "action_scale": module.action_scale,
+        "action_clip": module.action_clip,
+        "kp": [float(env_cfg.kp)] * joint_count,
+        "kd": [float(env_cfg.kd)] * joint_count,
+        "effort_limit": _floats(go2.EFFORT_LIMIT),
+        "units": "rad, rad/s, N m/rad (kp), N m s/rad (kd), N m (effort_limit), s, Hz",
+        "control_rate_hz": 1.0 / env_cfg.policy_dt,
+        "sim_dt": float(env_cfg.sim_dt),
+        "decimation": int(env_cfg.decimation),
+    }
+
+
+def export_policy(
+    policy: nn.Module,
+    env_cfg: EnvConfig,
+    out_dir: str | Path,
+    name: str = "policy",
+    *,
+    raw_actions: bool = False,
+) -> dict[str, Path]:
+    """Write ``<name>.pt`` (TorchScript), ``<name>.onnx`` and ``<name>.json`` into ``out_dir``.
+
+    ``policy`` is copied to the CPU and left as it was. The ONNX graph has one input
+    ``obs_history`` (batch, H, 45) and one output ``joint_targets`` (batch, 12) (``actions`` with
+    ``raw_actions``), a dynamic batch axis and opset :data:`ONNX_OPSET`.
+
+    Returns:
+        ``{"torchscript": Path, "onnx": Path, "metadata": Path}``.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    module = DeployablePolicy.from_env_config(policy, env_cfg, raw_actions=raw_actions).cpu().eval()
+    metadata = policy_metadata(module, env_cfg)
+    text = json.dumps(metadata, indent=2) + "\n"
+    paths = {
+        "torchscript": out_dir / f"{name}.pt",
+        "onnx": out_dir / f"{name}.onnx",
+        "metadata": out_dir / f"{name}.json",
+    }
+    example = torch.zeros(2, module.history_length, module.obs_dim)
+    with torch.no_grad(), warnings.catch_warnings():
+        # torch.jit and the TorchScript-based ONNX exporter warn that they are deprecated; the
+        # dynamo exporter needs onnxscript, which this project does not depend on.
+        warnings.simplefilter("ignore", DeprecationWarning)
+        traced = torch.jit.trace(module, (example,))
+        torch.jit.save(traced, str(paths["torchscript"]), _extra_files={"metadata.json": text})
+        torch.onnx.export(
+            module, (example,), str(paths["onnx"]), dynamo=False, opset_version=ONNX_OPSET,
+            input_names=[INPUT_NAME], output_names=[module.output_name],
+            dynamic_axes={INPUT_NAME: {0: "batch"}, module.output_name: {0: "batch"}},
+        )
+    paths["metadata"].write_text(text)
+    return paths
