@@ -32,6 +32,10 @@ def pd_torque_kernel(
     joint_q: wp.array[float],
     joint_qd: wp.array[float],
     joint_targets: wp.array2d[float],
+    joint_targets_prev: wp.array2d[float],
+    delay: wp.array[wp.int32],
+    substep: int,
+    external_force: wp.array[wp.vec3],
     kp: wp.array2d[float],
     kd: wp.array2d[float],
     motor_strength: wp.array2d[float],
@@ -49,12 +53,24 @@ def pd_torque_kernel(
     ``joint_q``/``joint_qd``/``joint_f`` are Newton's flat per-model arrays; world ``env`` owns
     coordinates ``[env * coord_stride, (env + 1) * coord_stride)`` and the actuated joints start at
     ``coord_offset`` (7 after a free joint) and ``dof_offset`` (6).
+
+    System delay: during the first ``delay[env]`` substeps of a policy step (``substep`` counts
+    from 0) the previous step's targets still apply. The free joint's six entries of ``joint_f``
+    get the external trunk force [N, world frame, at the CoM] and zero torque.
     """
     env, j = wp.tid()
     q = joint_q[env * coord_stride + coord_offset + j]
     qd = joint_qd[env * dof_stride + dof_offset + j]
-    tau = motor_strength[env, j] * (kp[env, j] * (joint_targets[env, j] - q) - kd[env, j] * qd)
+    target = joint_targets[env, j]
+    if substep < delay[env]:
+        target = joint_targets_prev[env, j]
+    tau = motor_strength[env, j] * (kp[env, j] * (target - q) - kd[env, j] * qd)
     limit = effort_limit[j]
     tau = wp.clamp(tau, -limit, limit)
     joint_f[env * dof_stride + dof_offset + j] = tau
     joint_torques[env, j] = tau
+    if j == 0:
+        f = external_force[env]
+        for k in range(3):
+            joint_f[env * dof_stride + k] = f[k]
+            joint_f[env * dof_stride + 3 + k] = 0.0

@@ -31,12 +31,14 @@ def test_pd_torque_with_clipping_matches_numpy():
     kd = rng.uniform(0.4, 0.6, (N, J)).astype(np.float32)
     strength = rng.uniform(0.8, 1.2, (N, J)).astype(np.float32)
     limit = np.array([23.7, 23.7, 45.43] * 4, dtype=np.float32)
-    joint_f = wp.full(N * DOF, 7.0, dtype=float, device="cpu")  # base wrench entries must survive
+    joint_f = wp.full(N * DOF, 7.0, dtype=float, device="cpu")
     torques = wp.zeros((N, J), dtype=float, device="cpu")
+    force = rng.uniform(-30, 30, (N, 3)).astype(np.float32)
     wp.launch(
         pd_k.pd_torque_kernel, dim=(N, J),
-        inputs=[wp.array(a, device="cpu") for a in (joint_q, joint_qd, targets, kp, kd, strength, limit)]
-        + [COORD, 7, DOF, 6],
+        inputs=[wp.array(joint_q), wp.array(joint_qd), wp.array(targets), wp.zeros((N, J), dtype=float),
+                wp.zeros(N, dtype=wp.int32), 0, wp.array(force, dtype=wp.vec3)]
+        + [wp.array(a, device="cpu") for a in (kp, kd, strength, limit)] + [COORD, 7, DOF, 6],
         outputs=[joint_f, torques], device="cpu",
     )
     q = joint_q.reshape(N, COORD)[:, 7:]
@@ -47,7 +49,9 @@ def test_pd_torque_with_clipping_matches_numpy():
     np.testing.assert_allclose(torques.numpy(), expected, rtol=1e-5, atol=1e-5)
     f = joint_f.numpy().reshape(N, DOF)
     np.testing.assert_allclose(f[:, 6:], expected, rtol=1e-5, atol=1e-5)
-    np.testing.assert_array_equal(f[:, :6], 7.0)
+    # the free joint's entries carry the external force at the trunk and no torque
+    np.testing.assert_allclose(f[:, :3], force, rtol=1e-6)
+    np.testing.assert_array_equal(f[:, 3:6], 0.0)
 
 
 def test_pd_torque_hand_worked():
@@ -63,8 +67,34 @@ def test_pd_torque_hand_worked():
     joint_f = wp.zeros(DOF, dtype=float, device="cpu")
     wp.launch(
         pd_k.pd_torque_kernel, dim=(1, J),
-        inputs=[wp.array(joint_q), wp.array(joint_qd), wp.array(targets), wp.array(20 * ones), wp.array(0.5 * ones),
-                wp.array(1.2 * ones), wp.array(np.full(J, 100.0, np.float32)), COORD, 7, DOF, 6],
+        inputs=[wp.array(joint_q), wp.array(joint_qd), wp.array(targets), wp.zeros((1, J), dtype=float),
+                wp.zeros(1, dtype=wp.int32), 0, wp.zeros(1, dtype=wp.vec3), wp.array(20 * ones),
+                wp.array(0.5 * ones), wp.array(1.2 * ones), wp.array(np.full(J, 100.0, np.float32)), COORD, 7, DOF, 6],
         outputs=[joint_f, torques], device="cpu",
     )
     assert abs(torques.numpy()[0, 0] - 6.0) < 1e-5
+
+
+def test_delay_holds_previous_targets_for_delay_substeps():
+    # env 0 delay 0, env 1 delay 2, env 2 delay 4 (whole policy step); q = qd = 0, Kp 1, Kd 0:
+    # tau = target, so the applied target is read off the torque.
+    n = 3
+    new = np.full((n, J), 2.0, np.float32)
+    old = np.full((n, J), -1.0, np.float32)
+    delay = np.array([0, 2, 4], np.int32)
+    applied = []
+    for substep in range(4):
+        torques = wp.zeros((n, J), dtype=float)
+        wp.launch(
+            pd_k.pd_torque_kernel, dim=(n, J),
+            inputs=[wp.zeros(n * COORD, dtype=float), wp.zeros(n * DOF, dtype=float), wp.array(new), wp.array(old),
+                    wp.array(delay, dtype=wp.int32), substep, wp.zeros(n, dtype=wp.vec3),
+                    wp.array(np.ones((n, J), np.float32)), wp.zeros((n, J), dtype=float),
+                    wp.array(np.ones((n, J), np.float32)), wp.array(np.full(J, 100.0, np.float32)), COORD, 7, DOF, 6],
+            outputs=[wp.zeros(n * DOF, dtype=float), torques], device="cpu",
+        )
+        applied.append(torques.numpy()[:, 0].copy())
+    applied = np.array(applied)  # (substep, env)
+    np.testing.assert_array_equal(applied[:, 0], [2, 2, 2, 2])
+    np.testing.assert_array_equal(applied[:, 1], [-1, -1, 2, 2])
+    np.testing.assert_array_equal(applied[:, 2], [-1, -1, -1, -1])

@@ -89,6 +89,58 @@ class InitStateConfig:
 
 
 @dataclass
+class RandomizationConfig:
+    """Domain randomisation with the paper's ranges (table A2); every part can be switched off.
+
+    Model properties (masses, CoM, payload, friction, restitution) are drawn per env when the env
+    is built and again on ``env.randomize_model()``; actuation (Kp, Kd, motor strength, delay) is
+    drawn per env at every reset; external forces and velocity pushes hit on intervals.
+    Ranges are (min, max); factors multiply the nominal value.
+    """
+
+    trunk_mass: bool = True
+    trunk_mass_factor: tuple[float, float] = (0.8, 1.2)
+    link_mass: bool = True
+    link_mass_factor: tuple[float, float] = (0.8, 1.2)
+    com_offset: bool = True
+    # Trunk CoM shift per axis [m] (paper 0.1; released code 0.05).
+    com_offset_range: tuple[float, float] = (-0.1, 0.1)
+    payload: bool = True
+    payload_mass: tuple[float, float] = (-1.0, 3.0)
+    friction: bool = True
+    friction_range: tuple[float, float] = (0.2, 2.75)
+    # MuJoCo has no restitution coefficient: it is mapped to the contact damping ratio
+    # zeta = -ln(e) / sqrt(pi^2 + ln(e)^2) (zeta floored at restitution_min_damping_ratio).
+    restitution: bool = True
+    restitution_range: tuple[float, float] = (0.0, 1.0)
+    restitution_min_damping_ratio: float = 0.05
+    motor_strength: bool = True
+    motor_strength_factor: tuple[float, float] = (0.8, 1.2)
+    kp: bool = True
+    kp_factor: tuple[float, float] = (0.8, 1.2)
+    kd: bool = True
+    kd_factor: tuple[float, float] = (0.8, 1.2)
+    # System delay in physics steps (paper: [0, 3 dt]); the applied target lags by that many substeps.
+    delay: bool = True
+    delay_steps: tuple[int, int] = (0, 3)
+    external_force: bool = True
+    external_force_range: tuple[float, float] = (-30.0, 30.0)
+    external_force_interval_s: float = 5.0
+    push: bool = True
+    push_interval_s: float = 15.0
+    push_velocity_xy: float = 1.0
+
+
+def no_randomization() -> RandomizationConfig:
+    """Every randomisation off (nominal robot, no disturbances)."""
+    cfg = RandomizationConfig()
+    for f in dataclasses.fields(cfg):
+        if f.type in ("bool", bool):
+            setattr(cfg, f.name, False)
+    return cfg
+
+
+@dataclass
 class SolverConfig:
     """MuJoCo-Warp solver sizing and options (per world)."""
 
@@ -120,6 +172,7 @@ class EnvConfig:
     init_state: InitStateConfig = field(default_factory=InitStateConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
     rewards: RewardConfig = field(default_factory=paper_rewards)
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
 
     @property
     def policy_dt(self) -> float:
@@ -138,13 +191,15 @@ def go2_env(num_envs: int = 4096, seed: int = 1) -> EnvConfig:
 
 
 def go2_eval_env(cfg: EnvConfig) -> EnvConfig:
-    """An evaluation copy of ``cfg``: no observation noise, no initial-pose randomisation.
+    """An evaluation copy of ``cfg``: no observation noise, no domain randomisation, no pushes or
+    external forces, no initial-pose randomisation.
 
     The observation layout is the same as in training (the encoder's input contract).
     """
     out = dataclasses.replace(
         cfg,
         observations=dataclasses.replace(cfg.observations, add_noise=False),
+        randomization=no_randomization(),
         init_state=dataclasses.replace(
             cfg.init_state, joint_pos_factor=(1.0, 1.0), xy_offset=0.0, base_lin_vel=0.0, base_ang_vel=0.0
         ),
@@ -169,3 +224,12 @@ def validate(cfg: EnvConfig) -> None:
     lo, hi = cfg.init_state.joint_pos_factor
     if lo > hi or lo < 0.0:
         raise ValueError(f"init_state.joint_pos_factor ({lo}, {hi}) must satisfy 0 <= min <= max")
+    r = cfg.randomization
+    for f in dataclasses.fields(r):
+        value = getattr(r, f.name)
+        if isinstance(value, tuple) and value[0] > value[1]:
+            raise ValueError(f"randomization.{f.name} range {value} has min > max")
+    if r.delay_steps[0] < 0 or r.delay_steps[1] > cfg.decimation:
+        raise ValueError(f"randomization.delay_steps {r.delay_steps} must lie in [0, decimation={cfg.decimation}]")
+    if r.friction_range[0] < 0.0 or r.restitution_range[0] < 0.0 or r.restitution_range[1] > 1.0:
+        raise ValueError("randomization: friction must be >= 0 and restitution within [0, 1]")

@@ -17,6 +17,7 @@ import warp as wp
 import newton
 from slr_warp.envs.config import EnvConfig, validate
 from slr_warp.envs.device import resolve_device, share_stream_with_torch
+from slr_warp.envs.randomization import DomainRandomizer
 from slr_warp.envs.scene import build_scene, trunk_geom_mask
 from slr_warp.kernels import commands as cmd_k
 from slr_warp.kernels import kinematics as kin_k
@@ -88,8 +89,10 @@ class Go2Env:
                     self.num_envs, self.device, episode_length_s=cfg.episode_length_s, seed=cfg.seed,
                     body_stride=self.layout.body_stride, base_body=self.layout.base_body,
                 )
+            self.randomizer = DomainRandomizer(cfg, self.model, self.solver, self.layout, self.device)
             self._allocate()
             self.trunk_geom = trunk_geom_mask(self.solver, self.layout, self.device)
+            self.randomizer.randomize_model()
             self.graph = None
             self._warm_up()
             if cfg.use_cuda_graph:
@@ -113,6 +116,7 @@ class Go2Env:
         self.actions_prev = zeros((n, ACTION_DIM))
         self.actions_prev2 = zeros((n, ACTION_DIM))
         self.joint_targets = zeros((n, ACTION_DIM))
+        self.joint_targets_prev = zeros((n, ACTION_DIM))
         self.joint_torques = zeros((n, ACTION_DIM))
 
         self.base_pos = zeros(n, wp.vec3)
@@ -180,18 +184,20 @@ class Go2Env:
             inputs=[self.actions, self.default_joint_pos, cfg.action_scale, cfg.action_clip],
             outputs=[self.joint_targets],
         )
-        for _ in range(cfg.decimation):
+        for substep in range(cfg.decimation):
             wp.launch(
                 pd_k.pd_torque_kernel,
                 dim=(n, ACTION_DIM),
                 inputs=[
-                    self.state_0.joint_q, self.state_0.joint_qd, self.joint_targets, self.kp, self.kd,
+                    self.state_0.joint_q, self.state_0.joint_qd, self.joint_targets, self.joint_targets_prev,
+                    self.randomizer.delay, substep, self.randomizer.external_force, self.kp, self.kd,
                     self.motor_strength, self.effort_limit, lay.coord_stride, 7, lay.dof_stride, 6,
                 ],
                 outputs=[self.control.joint_f, self.joint_torques],
             )
             self.solver.step(self.state_0, self.state_1, self.control, None, cfg.sim_dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
+        wp.copy(self.joint_targets_prev, self.joint_targets)
 
     def _base_state(self) -> None:
         lay = self.layout
@@ -297,6 +303,10 @@ class Go2Env:
             ],
             outputs=[self.state_0.joint_q, self.state_0.joint_qd, self.episode_step, self.world_mask],
         )
+        self.randomizer.randomize_actuation(
+            self.done, self.default_joint_pos, self.step_counter, self.kp, self.kd, self.motor_strength,
+            self.joint_targets_prev,
+        )
         self.solver.reset(self.state_0, world_mask=self.world_mask, flags=0)
 
     def _observe(self, only_reset: bool = False) -> None:
@@ -344,6 +354,7 @@ class Go2Env:
         self._terminations()
         self._rewards()
         self._reset_done(shift_actions=True, curriculum=True)
+        self.randomizer.perturb(self.episode_step, self.state_0.joint_qd, self.step_counter)
         self._observe()
 
     def _warm_up(self) -> None:
@@ -357,7 +368,7 @@ class Go2Env:
         for array in (
             self.actions, self.actions_prev, self.actions_prev2, self.joint_vel, self.joint_vel_prev,
             self.commands, self.heading_target, self.episode_step, self.step_counter, self.diverged_count,
-            self.reward_computer.episode_sums,
+            self.reward_computer.episode_sums, self.joint_targets_prev, self.randomizer.external_force,
         ):
             array.zero_()
         self.solver.reset(self.state_0, flags=0)
@@ -435,6 +446,20 @@ class Go2Env:
             "kp": self.kp,
             "kd": self.kd,
             "motor_strength": self.motor_strength,
+            "joint_targets_prev": self.joint_targets_prev,
+            "delay": self.randomizer.delay,
+            "external_force": self.randomizer.external_force,
+            "friction": self.randomizer.friction,
+            "restitution": self.randomizer.restitution,
+            "payload": self.randomizer.payload,
+            "com_offset": self.randomizer.com_offset,
+            "body_mass": self.model.body_mass,
+            "body_inv_mass": self.model.body_inv_mass,
+            "body_com": self.model.body_com,
+            "body_inertia": self.model.body_inertia,
+            "body_inv_inertia": self.model.body_inv_inertia,
+            "shape_material_mu": self.model.shape_material_mu,
+            "geom_solref": self.solver.mjw_model.geom_solref,
         }
 
     def state_dict(self) -> dict[str, torch.Tensor]:
@@ -442,8 +467,13 @@ class Go2Env:
         return {name: wp.to_torch(a).clone() for name, a in self._carried_arrays().items()}
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
-        """Restore a :meth:`state_dict`; shapes must match (same env count and model)."""
-        for name, array in self._carried_arrays().items():
+        """Restore a :meth:`state_dict`; shapes must match (same env count and model).
+
+        The randomised model properties are handed to the solver again; the contact damping
+        (restitution) is restored after that, since the solver rewrites it from the materials.
+        """
+        arrays = self._carried_arrays()
+        for name, array in arrays.items():
             if name not in state:
                 raise KeyError(f"env state lacks '{name}'")
             view = wp.to_torch(array)
@@ -451,6 +481,16 @@ class Go2Env:
             if tuple(value.shape) != tuple(view.shape):
                 raise ValueError(f"env state '{name}' has shape {tuple(value.shape)}, this env {tuple(view.shape)}")
             view.copy_(value.to(view.device))
+        with wp.ScopedDevice(self.device):
+            self.solver.notify_model_changed(
+                newton.ModelFlags.BODY_INERTIAL_PROPERTIES | newton.ModelFlags.SHAPE_PROPERTIES
+            )
+        wp.to_torch(arrays["geom_solref"]).copy_(state["geom_solref"].to(self.obs_t.device))
+
+    def randomize_model(self) -> None:
+        """Redraw the randomised model properties of every env (outside the step graph)."""
+        with wp.ScopedDevice(self.device):
+            self.randomizer.randomize_model()
 
     def mean_terrain_level(self) -> float | None:
         """Mean curriculum level over envs (host sync), or None on terrain without levels."""

@@ -1,0 +1,227 @@
+"""Domain randomisation kernels (paper table A2).
+
+Three groups, each one launch:
+
+- model properties per env (trunk and link masses with their inertias, trunk CoM offset, payload,
+  friction of every robot shape) from the nominal values, launched when the model is (re)sampled;
+  the caller then notifies the solver. ``restitution_kernel`` writes the MuJoCo contact damping
+  ratio that stands in for restitution afterwards;
+- actuation per env at reset (Kp, Kd and motor-strength factors per joint, delay in substeps);
+- perturbations on intervals (velocity pushes, external trunk forces).
+
+Random draws use ``wp.rand_init(seed, offset)`` with offsets unique per env, draw site and call
+(a counter), so the same seed gives the same draws.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+# Offsets that keep the random streams of the draw sites apart.
+_MODEL_STREAM = 11
+_ACTUATION_STREAM = 12
+_PUSH_STREAM = 13
+_FORCE_STREAM = 14
+
+
+@wp.kernel
+def randomize_model_kernel(
+    nominal_mass: wp.array[float],
+    nominal_com: wp.array[wp.vec3],
+    nominal_inertia: wp.array[wp.mat33],
+    nominal_mu: wp.array[float],
+    body_stride: int,
+    shape_stride: int,
+    base_body: int,
+    flags: wp.vec4i,
+    trunk_mass_factor: wp.vec2,
+    link_mass_factor: wp.vec2,
+    com_offset: wp.vec2,
+    payload_mass: wp.vec2,
+    friction_enabled: int,
+    friction_range: wp.vec2,
+    restitution_enabled: int,
+    restitution_range: wp.vec2,
+    seed: int,
+    counter: int,
+    # outputs
+    body_mass: wp.array[float],
+    body_inv_mass: wp.array[float],
+    body_com: wp.array[wp.vec3],
+    body_inertia: wp.array[wp.mat33],
+    body_inv_inertia: wp.array[wp.mat33],
+    shape_mu: wp.array[float],
+    env_friction: wp.array[float],
+    env_restitution: wp.array[float],
+    env_payload: wp.array[float],
+    env_com_offset: wp.array[wp.vec3],
+):
+    """Resample one env's model properties; launch dim num_envs.
+
+    ``flags`` = (trunk mass, link masses, CoM offset, payload) switches. Every body's inertia is
+    scaled with its mass (same shape, new density). The trunk gets ``factor * m + payload``
+    (clamped to stay positive) and a CoM offset [m]. Every robot shape of the env gets the sampled
+    friction coefficient. Outputs per env: friction, restitution, payload [kg], CoM offset [m]
+    (the privileged quantities); arrays of the model (body_*, shape_mu) are per model entry.
+    """
+    env = wp.tid()
+    rng = wp.rand_init(seed, ((counter * 4 + _MODEL_STREAM) * body_mass.shape[0] + env) * 8)
+    payload = float(0.0)
+    if flags[3] != 0:
+        payload = wp.randf(rng, payload_mass[0], payload_mass[1])
+    offset = wp.vec3(0.0, 0.0, 0.0)
+    if flags[2] != 0:
+        offset = wp.vec3(
+            wp.randf(rng, com_offset[0], com_offset[1]),
+            wp.randf(rng, com_offset[0], com_offset[1]),
+            wp.randf(rng, com_offset[0], com_offset[1]),
+        )
+    for local in range(body_stride):
+        b = env * body_stride + local
+        m0 = nominal_mass[local]
+        factor = float(1.0)
+        m = m0
+        if local == base_body:
+            if flags[0] != 0:
+                factor = wp.randf(rng, trunk_mass_factor[0], trunk_mass_factor[1])
+            m = wp.max(factor * m0 + payload, 0.1 * m0)
+            body_com[b] = nominal_com[local] + offset
+        else:
+            if flags[1] != 0:
+                factor = wp.randf(rng, link_mass_factor[0], link_mass_factor[1])
+            m = factor * m0
+            body_com[b] = nominal_com[local]
+        inertia = nominal_inertia[local] * (m / m0)
+        body_mass[b] = m
+        body_inv_mass[b] = 1.0 / m
+        body_inertia[b] = inertia
+        body_inv_inertia[b] = wp.inverse(inertia)
+    mu = float(-1.0)
+    if friction_enabled != 0:
+        mu = wp.randf(rng, friction_range[0], friction_range[1])
+    for local in range(shape_stride):
+        s = env * shape_stride + local
+        if mu >= 0.0:
+            shape_mu[s] = mu
+        else:
+            shape_mu[s] = nominal_mu[local]
+    e = float(0.0)
+    if restitution_enabled != 0:
+        e = wp.randf(rng, restitution_range[0], restitution_range[1])
+    env_friction[env] = mu
+    env_restitution[env] = e
+    env_payload[env] = payload
+    env_com_offset[env] = offset
+
+
+@wp.kernel
+def restitution_kernel(
+    env_restitution: wp.array[float],
+    min_damping_ratio: float,
+    # outputs
+    geom_solref: wp.array2d[wp.vec2],
+):
+    """Contact damping ratio standing in for a restitution coefficient e; launch (num_envs, ngeom).
+
+    A damped contact spring bounces back with e = exp(-zeta pi / sqrt(1 - zeta^2)), so
+    zeta = -ln e / sqrt(pi^2 + ln^2 e) (e = 0 -> zeta = 1, critically damped, MuJoCo's default).
+    The time constant (first entry) is kept.
+    """
+    env, g = wp.tid()
+    e = env_restitution[env]
+    zeta = float(1.0)
+    if e > 1.0e-6:
+        l = wp.log(e)
+        zeta = -l / wp.sqrt(wp.pi * wp.pi + l * l)
+    zeta = wp.max(zeta, min_damping_ratio)
+    ref = geom_solref[env, g]
+    geom_solref[env, g] = wp.vec2(ref[0], zeta)
+
+
+@wp.kernel
+def randomize_actuation_kernel(
+    done: wp.array[wp.int32],
+    default_joint_pos: wp.array[float],
+    kp_nominal: float,
+    kd_nominal: float,
+    flags: wp.vec4i,
+    kp_factor: wp.vec2,
+    kd_factor: wp.vec2,
+    strength_factor: wp.vec2,
+    delay_steps: wp.vec2i,
+    seed: int,
+    step_counter: wp.array[int],
+    # outputs
+    kp: wp.array2d[float],
+    kd: wp.array2d[float],
+    motor_strength: wp.array2d[float],
+    delay: wp.array[wp.int32],
+    joint_targets_prev: wp.array2d[float],
+):
+    """Draw Kp, Kd, motor strength (per joint) and the delay [substeps] of reset envs; dim num_envs.
+
+    ``flags`` = (Kp, Kd, strength, delay) switches; switched-off parts get their nominal value.
+    The previous targets of a reset env are its default pose (what a zero action commands).
+    """
+    env = wp.tid()
+    if done[env] == 0:
+        return
+    rng = wp.rand_init(seed, ((step_counter[0] * 4 + _ACTUATION_STREAM) * done.shape[0] + env) * 40)
+    for j in range(kp.shape[1]):
+        f_kp = float(1.0)
+        f_kd = float(1.0)
+        f_s = float(1.0)
+        if flags[0] != 0:
+            f_kp = wp.randf(rng, kp_factor[0], kp_factor[1])
+        if flags[1] != 0:
+            f_kd = wp.randf(rng, kd_factor[0], kd_factor[1])
+        if flags[2] != 0:
+            f_s = wp.randf(rng, strength_factor[0], strength_factor[1])
+        kp[env, j] = kp_nominal * f_kp
+        kd[env, j] = kd_nominal * f_kd
+        motor_strength[env, j] = f_s
+        joint_targets_prev[env, j] = default_joint_pos[j]
+    d = int(0)
+    if flags[3] != 0:
+        d = wp.randi(rng, delay_steps[0], delay_steps[1] + 1)
+    delay[env] = d
+
+
+@wp.kernel
+def perturbation_kernel(
+    episode_step: wp.array[wp.int32],
+    dof_stride: int,
+    push_enabled: int,
+    push_interval: int,
+    push_velocity_xy: float,
+    force_enabled: int,
+    force_interval: int,
+    force_range: wp.vec2,
+    seed: int,
+    step_counter: wp.array[int],
+    # outputs
+    joint_qd: wp.array[float],
+    external_force: wp.array[wp.vec3],
+):
+    """Velocity pushes and external trunk forces on their intervals; launch dim num_envs.
+
+    Every ``push_interval`` policy steps of an episode the base gets a new planar velocity
+    uniform in +/- ``push_velocity_xy`` [m/s]. The external force [N, world frame, at the trunk
+    CoM] is redrawn at the start of an episode and every ``force_interval`` steps, and held.
+    """
+    env = wp.tid()
+    step = episode_step[env]
+    n = episode_step.shape[0]
+    if push_enabled != 0 and step > 0 and step % push_interval == 0:
+        rng = wp.rand_init(seed, ((step_counter[0] * 4 + _PUSH_STREAM) * n + env) * 2)
+        joint_qd[env * dof_stride + 0] = wp.randf(rng, -push_velocity_xy, push_velocity_xy)
+        joint_qd[env * dof_stride + 1] = wp.randf(rng, -push_velocity_xy, push_velocity_xy)
+    if force_enabled == 0:
+        external_force[env] = wp.vec3(0.0, 0.0, 0.0)
+    elif step % force_interval == 0:
+        rng = wp.rand_init(seed, ((step_counter[0] * 4 + _FORCE_STREAM) * n + env) * 3)
+        external_force[env] = wp.vec3(
+            wp.randf(rng, force_range[0], force_range[1]),
+            wp.randf(rng, force_range[0], force_range[1]),
+            wp.randf(rng, force_range[0], force_range[1]),
+        )

@@ -1,0 +1,131 @@
+"""Domain randomisation for Go2Env: allocates once, launches the kernels of ``kernels/randomization``."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+import newton
+from slr_warp.envs.config import EnvConfig
+from slr_warp.envs.scene import RobotLayout
+from slr_warp.kernels import randomization as dr_k
+
+
+class DomainRandomizer:
+    """Per-env model, actuation and perturbation randomisation.
+
+    Privileged quantities (what the paper's baselines may observe) are kept per env:
+    ``friction`` (N,) [-1 when not randomised: nominal materials], ``restitution`` (N,),
+    ``payload`` (N,) [kg], ``com_offset`` (N,) wp.vec3 [m].
+    """
+
+    def __init__(self, cfg: EnvConfig, model: newton.Model, solver, layout: RobotLayout, device: str):
+        self.cfg = cfg
+        self.r = cfg.randomization
+        self.model = model
+        self.solver = solver
+        self.layout = layout
+        self.device = device
+        n = cfg.num_envs
+        self.num_envs = n
+        self._model_draws = 0
+        # nominal values of world 0 (every world starts as a copy of the same robot)
+        b, s = layout.body_stride, layout.shape_stride
+        self.nominal_mass = wp.array(model.body_mass.numpy()[:b], dtype=float, device=device)
+        self.nominal_com = wp.array(model.body_com.numpy()[:b], dtype=wp.vec3, device=device)
+        self.nominal_inertia = wp.array(model.body_inertia.numpy()[:b], dtype=wp.mat33, device=device)
+        self.nominal_mu = wp.array(model.shape_material_mu.numpy()[:s], dtype=float, device=device)
+        self.friction = wp.full(n, -1.0, dtype=float, device=device)
+        self.restitution = wp.zeros(n, dtype=float, device=device)
+        self.payload = wp.zeros(n, dtype=float, device=device)
+        self.com_offset = wp.zeros(n, dtype=wp.vec3, device=device)
+        self.delay = wp.zeros(n, dtype=wp.int32, device=device)
+        self.external_force = wp.zeros(n, dtype=wp.vec3, device=device)
+        self._ground_shapes = np.nonzero(model.shape_world.numpy() < 0)[0]
+
+    @property
+    def model_randomized(self) -> bool:
+        r = self.r
+        return any((r.trunk_mass, r.link_mass, r.com_offset, r.payload, r.friction, r.restitution))
+
+    def randomize_model(self) -> None:
+        """Draw masses, CoM, payload, friction and restitution for every env and tell the solver.
+
+        Not captured in the step graph (the solver recomputes derived constants): call it at
+        start-up and, if wanted, between iterations.
+        """
+        if not self.model_randomized:
+            return
+        r, m, lay = self.r, self.model, self.layout
+        robot_shapes = lay.shape_stride * self.num_envs
+        shape_mu = m.shape_material_mu[:robot_shapes]
+        wp.launch(
+            dr_k.randomize_model_kernel,
+            dim=self.num_envs,
+            inputs=[
+                self.nominal_mass, self.nominal_com, self.nominal_inertia, self.nominal_mu,
+                lay.body_stride, lay.shape_stride, lay.base_body,
+                wp.vec4i(int(r.trunk_mass), int(r.link_mass), int(r.com_offset), int(r.payload)),
+                wp.vec2(*r.trunk_mass_factor), wp.vec2(*r.link_mass_factor), wp.vec2(*r.com_offset_range),
+                wp.vec2(*r.payload_mass), int(r.friction), wp.vec2(*r.friction_range), int(r.restitution),
+                wp.vec2(*r.restitution_range), self.cfg.seed, self._model_draws,
+            ],
+            outputs=[
+                m.body_mass, m.body_inv_mass, m.body_com, m.body_inertia, m.body_inv_inertia, shape_mu,
+                self.friction, self.restitution, self.payload, self.com_offset,
+            ],
+            device=self.device,
+        )
+        self._model_draws += 1
+        if r.friction:
+            # MuJoCo takes the larger friction of two touching geoms: a frictionless ground lets
+            # the robot's sampled coefficient decide every contact.
+            mu = m.shape_material_mu.numpy()
+            mu[self._ground_shapes] = 0.0
+            m.shape_material_mu.assign(mu)
+        self.solver.notify_model_changed(
+            newton.ModelFlags.BODY_INERTIAL_PROPERTIES | newton.ModelFlags.SHAPE_PROPERTIES
+        )
+        if r.restitution:
+            solref = self.solver.mjw_model.geom_solref
+            wp.launch(
+                dr_k.restitution_kernel,
+                dim=solref.shape,
+                inputs=[self.restitution, r.restitution_min_damping_ratio],
+                outputs=[solref],
+                device=self.device,
+            )
+
+    def randomize_actuation(self, done: wp.array, default_joint_pos: wp.array, step_counter: wp.array,
+                            kp: wp.array, kd: wp.array, motor_strength: wp.array, targets_prev: wp.array) -> None:
+        """Kp, Kd, motor strength and delay for the envs in ``done`` (captured in the step)."""
+        r = self.r
+        wp.launch(
+            dr_k.randomize_actuation_kernel,
+            dim=self.num_envs,
+            inputs=[
+                done, default_joint_pos, self.cfg.kp, self.cfg.kd,
+                wp.vec4i(int(r.kp), int(r.kd), int(r.motor_strength), int(r.delay)),
+                wp.vec2(*r.kp_factor), wp.vec2(*r.kd_factor), wp.vec2(*r.motor_strength_factor),
+                wp.vec2i(*r.delay_steps), self.cfg.seed, step_counter,
+            ],
+            outputs=[kp, kd, motor_strength, self.delay, targets_prev],
+            device=self.device,
+        )
+
+    def perturb(self, episode_step: wp.array, joint_qd: wp.array, step_counter: wp.array) -> None:
+        """Velocity pushes and external forces on their intervals (captured in the step)."""
+        r, dt = self.r, self.cfg.policy_dt
+        wp.launch(
+            dr_k.perturbation_kernel,
+            dim=self.num_envs,
+            inputs=[
+                episode_step, self.layout.dof_stride, int(r.push), max(1, math.ceil(r.push_interval_s / dt)),
+                r.push_velocity_xy, int(r.external_force), max(1, math.ceil(r.external_force_interval_s / dt)),
+                wp.vec2(*r.external_force_range), self.cfg.seed, step_counter,
+            ],
+            outputs=[joint_qd, self.external_force],
+            device=self.device,
+        )

@@ -1,0 +1,177 @@
+"""Domain randomisation: ranges and coverage, reset-only resampling, seeds, dynamics, configs."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import torch
+import warp as wp
+
+from slr_warp.envs.config import RandomizationConfig, go2_env, go2_eval_env, no_randomization
+from slr_warp.envs.go2_env import Go2Env, observation_scales
+from slr_warp.kernels import randomization as dr_k
+from slr_warp.robots import go2
+
+N = 48
+
+
+def build(num_envs=N, seed=5, randomization=None, **changes):
+    cfg = go2_env(num_envs=num_envs, seed=seed)
+    if randomization is not None:
+        cfg = dataclasses.replace(cfg, randomization=randomization)
+    cfg = dataclasses.replace(cfg, use_cuda_graph=False, **changes)
+    return Go2Env(cfg, device="cpu")
+
+
+@pytest.fixture(scope="module")
+def env():
+    return build()
+
+
+def covers(values, lo, hi, frac=0.15):
+    values = np.asarray(values)
+    return values.min() >= lo - 1e-6 and values.max() <= hi + 1e-6 and \
+        values.min() < lo + frac * (hi - lo) and values.max() > hi - frac * (hi - lo)
+
+
+def test_model_samples_in_range_and_reach_the_solver(env):
+    r = env.cfg.randomization
+    lay = env.layout
+    friction = env.randomizer.friction.numpy()
+    assert covers(friction, *r.friction_range)
+    payload = env.randomizer.payload.numpy()
+    assert covers(payload, *r.payload_mass)
+    com = env.randomizer.com_offset.numpy()
+    assert covers(com.ravel(), *r.com_offset_range)
+    assert covers(env.randomizer.restitution.numpy(), *r.restitution_range)
+
+    mass = env.model.body_mass.numpy().reshape(N, lay.body_stride)
+    nominal = env.randomizer.nominal_mass.numpy()
+    trunk = (mass[:, lay.base_body] - payload) / nominal[lay.base_body]
+    assert covers(trunk, *r.trunk_mass_factor, frac=0.25)
+    links = np.delete(mass / nominal, lay.base_body, axis=1)
+    assert covers(links.ravel(), *r.link_mass_factor)
+    assert len(np.unique(links.round(6))) > 0.9 * links.size  # independent per link and env
+    inertia = env.model.body_inertia.numpy().reshape(N, lay.body_stride, 3, 3)
+    nominal_inertia = env.randomizer.nominal_inertia.numpy()
+    np.testing.assert_allclose(inertia[:, 1], nominal_inertia[1] * (mass[:, 1] / nominal[1])[:, None, None], rtol=1e-5)
+    com_model = env.model.body_com.numpy().reshape(N, lay.body_stride, 3)
+    np.testing.assert_allclose(com_model[:, lay.base_body], env.randomizer.nominal_com.numpy()[lay.base_body] + com,
+                               atol=1e-6)
+
+    # every robot shape of env i has friction_i; the ground is frictionless so the robot's value rules
+    mu = env.model.shape_material_mu.numpy()
+    robot_mu = mu[: N * lay.shape_stride].reshape(N, lay.shape_stride)
+    np.testing.assert_allclose(robot_mu, np.repeat(friction[:, None], lay.shape_stride, axis=1), rtol=1e-6)
+    assert np.all(mu[N * lay.shape_stride:] == 0.0)
+    # the MuJoCo-Warp model of each world got them too
+    geom_friction = env.solver.mjw_model.geom_friction.numpy()[:, :, 0]
+    foot_geoms = np.nonzero(env.solver.mjc_geom_to_newton_shape.numpy()[0] == lay.foot_shapes[0])[0]
+    np.testing.assert_allclose(geom_friction[:, foot_geoms[0]], friction, rtol=1e-5)
+    body_mass_mjw = env.solver.mjw_model.body_mass.numpy()
+    np.testing.assert_allclose(body_mass_mjw.sum(axis=1), mass.sum(axis=1), rtol=1e-4)
+
+
+def test_restitution_sets_contact_damping_ratio(env):
+    e = env.randomizer.restitution.numpy().astype(np.float64)
+    zeta = np.where(e > 1e-6, -np.log(np.maximum(e, 1e-12)) / np.sqrt(np.pi**2 + np.log(np.maximum(e, 1e-12)) ** 2), 1.0)
+    zeta = np.maximum(zeta, env.cfg.randomization.restitution_min_damping_ratio)
+    solref = env.solver.mjw_model.geom_solref.numpy()
+    np.testing.assert_allclose(solref[:, :, 1], np.repeat(zeta[:, None], solref.shape[1], axis=1), rtol=1e-4)
+    # hand-worked: e = 0.5 -> ln e = -0.6931, zeta = 0.6931 / sqrt(9.8696 + 0.4805) = 0.2155
+    out = wp.array(np.array([[[0.02, 1.0]]], np.float32), dtype=wp.vec2)
+    wp.launch(dr_k.restitution_kernel, dim=(1, 1), inputs=[wp.array([0.5], dtype=float), 0.05], outputs=[out])
+    assert out.numpy()[0, 0, 1] == pytest.approx(0.2155, abs=1e-4)
+    assert out.numpy()[0, 0, 0] == pytest.approx(0.02)
+
+
+def test_actuation_samples_in_range_and_only_reset_envs_resample(env):
+    r = env.cfg.randomization
+    kp = env.kp.numpy().copy()
+    kd = env.kd.numpy().copy()
+    strength = env.motor_strength.numpy().copy()
+    delay = env.randomizer.delay.numpy().copy()
+    assert covers(kp.ravel() / go2.KP, *r.kp_factor)
+    assert covers(kd.ravel() / go2.KD, *r.kd_factor)
+    assert covers(strength.ravel(), *r.motor_strength_factor)
+    assert set(np.unique(delay)) == set(range(r.delay_steps[0], r.delay_steps[1] + 1))
+    mask = np.zeros(N, bool)
+    mask[::3] = True
+    env.step(torch.zeros(N, 12))
+    env.reset(torch.as_tensor(mask))
+    kp2, kd2, s2 = env.kp.numpy(), env.kd.numpy(), env.motor_strength.numpy()
+    np.testing.assert_array_equal(kp2[~mask], kp[~mask])
+    np.testing.assert_array_equal(kd2[~mask], kd[~mask])
+    np.testing.assert_array_equal(s2[~mask], strength[~mask])
+    assert np.all(kp2[mask] != kp[mask])
+
+
+def test_same_seed_same_draws_other_seed_other_draws():
+    a, b, c = (build(num_envs=4, seed=s) for s in (9, 9, 10))
+    for name in ("friction", "payload", "restitution"):
+        x, y, z = (getattr(e.randomizer, name).numpy() for e in (a, b, c))
+        np.testing.assert_array_equal(x, y)
+        assert not np.allclose(x, z)
+    np.testing.assert_array_equal(a.kp.numpy(), b.kp.numpy())
+    assert not np.allclose(a.kp.numpy(), c.kp.numpy())
+
+
+def test_heavier_payload_stands_lower():
+    heights = {}
+    for payload in (0.0, 3.0):
+        r = dataclasses.replace(no_randomization(), payload=True, payload_mass=(payload, payload))
+        env = build(num_envs=2, randomization=r, init_state=go2_eval_env(go2_env()).init_state,
+                    observations=go2_eval_env(go2_env()).observations)
+        env.reset()
+        for _ in range(75):
+            env.step(torch.zeros(2, 12))
+        heights[payload] = env.base_pos.numpy()[:, 2].mean()
+    assert heights[3.0] < heights[0.0] - 0.005
+
+
+def perturb(step, push=1, force=1, counter=0, interval=5, n=64):
+    joint_qd = wp.zeros(n * 18, dtype=float)
+    external = wp.array(np.full((n, 3), 99.0, np.float32), dtype=wp.vec3)
+    wp.launch(dr_k.perturbation_kernel, dim=n,
+              inputs=[wp.array(np.full(n, step, np.int32), dtype=wp.int32), 18, push, interval, 1.0, force, interval,
+                      wp.vec2(-30.0, 30.0), 3, wp.array([counter], dtype=int)],
+              outputs=[joint_qd, external])
+    return joint_qd.numpy().reshape(n, 18), external.numpy()
+
+
+def test_pushes_and_forces_only_on_their_interval():
+    qd, f = perturb(step=5)
+    assert covers(qd[:, :2].ravel(), -1.0, 1.0, frac=0.2) and np.all(qd[:, 2:] == 0)
+    assert covers(f.ravel(), -30.0, 30.0, frac=0.2)
+    qd, f = perturb(step=6)
+    assert np.all(qd == 0) and np.all(f == 99.0)  # not due: untouched, force held
+    qd, f = perturb(step=0)
+    assert np.all(qd == 0) and not np.any(f == 99.0)  # episode start: force drawn, no push
+    qd, f = perturb(step=5, push=0, force=0)
+    assert np.all(qd == 0) and np.all(f == 0.0)
+
+
+def test_evaluation_config_turns_everything_off_and_keeps_the_layout():
+    train = go2_env()
+    ev = go2_eval_env(train)
+    flags = [f.name for f in dataclasses.fields(RandomizationConfig) if f.type in ("bool", bool)]
+    assert flags and all(getattr(train.randomization, name) for name in flags)
+    assert not any(getattr(ev.randomization, name) for name in flags)
+    assert not ev.observations.add_noise and train.observations.add_noise
+    assert ev.init_state.joint_pos_factor == (1.0, 1.0)
+    assert ev.init_state.base_lin_vel == 0.0 and ev.init_state.base_ang_vel == 0.0
+    np.testing.assert_array_equal(observation_scales(train)[0], observation_scales(ev)[0])
+    assert ev.observations.history_length == train.observations.history_length
+    assert (ev.sim_dt, ev.decimation, ev.action_scale) == (train.sim_dt, train.decimation, train.action_scale)
+
+
+def test_bad_randomization_ranges_are_rejected():
+    bad = dataclasses.replace(go2_env(num_envs=2), randomization=dataclasses.replace(
+        RandomizationConfig(), friction_range=(2.0, 1.0)))
+    with pytest.raises(ValueError, match="friction_range"):
+        Go2Env(bad, "cpu")
+    bad = dataclasses.replace(go2_env(num_envs=2), randomization=dataclasses.replace(
+        RandomizationConfig(), delay_steps=(0, 9)))
+    with pytest.raises(ValueError, match="delay_steps"):
+        Go2Env(bad, "cpu")
