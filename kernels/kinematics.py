@@ -65,17 +65,6 @@ def foot_state_kernel(
 
 
 @wp.kernel
-def base_height_kernel(
-    base_pos: wp.array[wp.vec3],
-    # outputs
-    base_height: wp.array[float],
-):
-    """Base height [m] above a flat ground at z = 0; launch dim N."""
-    env = wp.tid()
-    base_height[env] = base_pos[env][2]
-
-
-@wp.kernel
 def base_height_terrain_kernel(
     heights: wp.array2d[wp.float32],
     origin_x: float,

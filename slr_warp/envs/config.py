@@ -166,6 +166,8 @@ class EnvConfig:
     kp: float = 20.0
     kd: float = 0.5
     use_cuda_graph: bool = True
+    # Privileged terrain height scan around the base (17 x 11 points) for baselines' critics.
+    height_scan: bool = False
     commands: CommandConfig = field(default_factory=CommandConfig)
     observations: ObservationConfig = field(default_factory=ObservationConfig)
     termination: TerminationConfig = field(default_factory=TerminationConfig)

@@ -18,13 +18,15 @@ import newton
 from slr_warp.envs.config import EnvConfig, validate
 from slr_warp.envs.device import resolve_device, share_stream_with_torch
 from slr_warp.envs.randomization import DomainRandomizer
-from slr_warp.envs.scene import build_scene, trunk_geom_mask
+from slr_warp.envs.scene import build_scene, foot_geom_map, trunk_geom_mask
 from slr_warp.kernels import commands as cmd_k
 from slr_warp.kernels import kinematics as kin_k
 from slr_warp.kernels import observations as obs_k
 from slr_warp.kernels import pd_control as pd_k
+from slr_warp.kernels import privileged as priv_k
 from slr_warp.kernels import resets as reset_k
 from slr_warp.kernels.rewards import RewardComputer
+from slr_warp.kernels.terrain_height import HeightGrid, HeightScan
 from slr_warp.robots import go2
 
 OBS_DIM = obs_k.OBS_DIM
@@ -92,6 +94,7 @@ class Go2Env:
             self.randomizer = DomainRandomizer(cfg, self.model, self.solver, self.layout, self.device)
             self._allocate()
             self.trunk_geom = trunk_geom_mask(self.solver, self.layout, self.device)
+            self.foot_of_geom = foot_geom_map(self.solver, self.layout, self.device)
             self.randomizer.randomize_model()
             self.graph = None
             self._warm_up()
@@ -139,6 +142,18 @@ class Go2Env:
         self.foot_pos_b = zeros((n, 4), wp.vec3)
         self.foot_vel_b = zeros((n, 4), wp.vec3)
         self.base_height = zeros(n)
+        if self.terrain is None:  # flat ground at z = 0: a 2 x 2 grid of zeros (lookups clamp to it)
+            self.height_grid = HeightGrid(np.zeros((2, 2), np.float32), (-1.0, -1.0), 2.0, device=d)
+        else:
+            self.height_grid = self.terrain.grid
+        self.foot_contact = zeros((n, 4), wp.int32)
+        self.foot_height = zeros((n, 4))
+        self.privileged = zeros((n, priv_k.PRIVILEGED_DIM))
+        self.height_scan = None
+        if cfg.height_scan:
+            self.height_scan = HeightScan(
+                self.height_grid, n, body_offset=self.layout.base_body, body_stride=self.layout.body_stride
+            )
 
         self.obs = zeros((n, OBS_DIM))
         self.history = zeros((n, self.history_length, OBS_DIM))
@@ -170,6 +185,9 @@ class Go2Env:
         self.base_lin_vel_t = t(self.base_lin_vel_b)
         self.base_ang_vel_t = t(self.base_ang_vel_b)
         self.diverged_count_t = t(self.diverged_count)
+        self.privileged_t = t(self.privileged)
+        self.foot_contact_t = t(self.foot_contact)
+        self.height_scan_t = t(self.height_scan.heights) if self.height_scan is not None else None
         self.reward_terms_t = t(self.reward_computer.term_values)
         self.episode_reward_means_t = t(self.reward_computer.episode_term_means)
         self.episode_reset_count_t = t(self.reward_computer.reset_count)
@@ -247,15 +265,34 @@ class Go2Env:
             ],
             outputs=[self.foot_pos_w, self.foot_pos_b, self.foot_vel_b],
         )
-        if self.terrain is None:
-            wp.launch(kin_k.base_height_kernel, dim=self.num_envs, inputs=[self.base_pos], outputs=[self.base_height])
-        else:
-            wp.launch(
-                kin_k.base_height_terrain_kernel,
-                dim=self.num_envs,
-                inputs=[*self.terrain.grid.kernel_args(), self.base_pos],
-                outputs=[self.base_height],
-            )
+        wp.launch(
+            kin_k.base_height_terrain_kernel,
+            dim=self.num_envs,
+            inputs=[*self.height_grid.kernel_args(), self.base_pos],
+            outputs=[self.base_height],
+        )
+
+    def _privileged(self) -> None:
+        """e_t: friction, restitution, foot heights and contacts (and the height scan if enabled)."""
+        data = self.solver.mjw_data
+        self.foot_contact.zero_()
+        wp.launch(
+            priv_k.foot_contact_kernel,
+            dim=data.naconmax,
+            inputs=[data.nacon, data.contact.geom, data.contact.worldid, data.contact.dist, self.foot_of_geom],
+            outputs=[self.foot_contact],
+        )
+        wp.launch(
+            priv_k.privileged_kernel,
+            dim=self.num_envs,
+            inputs=[
+                *self.height_grid.kernel_args(), self.foot_pos_w, go2.FOOT_RADIUS, self.foot_contact,
+                self.randomizer.friction, go2.FOOT_FRICTION, self.randomizer.restitution,
+            ],
+            outputs=[self.foot_height, self.privileged],
+        )
+        if self.height_scan is not None:
+            self.height_scan.update(self.state_0.body_q)
 
     def _rewards(self) -> None:
         """Reward of the step just simulated (before resets), per-term episode sums for logging."""
@@ -351,6 +388,7 @@ class Go2Env:
         self._physics()
         self._base_state()
         self._kinematics()
+        self._privileged()
         self._terminations()
         self._rewards()
         self._reset_done(shift_actions=True, curriculum=True)

@@ -110,3 +110,13 @@ def trunk_geom_mask(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout, de
     if mask.sum() != len(trunk):
         raise RuntimeError(f"found {mask.sum()} MuJoCo geoms for {len(trunk)} trunk shapes")
     return wp.array(mask, dtype=wp.int32, device=device)
+
+
+def foot_geom_map(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout, device: str) -> wp.array:
+    """int32 map over MuJoCo geom ids: the foot index 0..3 of foot geoms, -1 for the others."""
+    geom_to_shape = solver.mjc_geom_to_newton_shape.numpy()[0]
+    feet = {shape: i for i, shape in enumerate(layout.foot_shapes)}
+    mapping = np.array([feet.get(int(s), -1) for s in geom_to_shape], dtype=np.int32)
+    if sorted(mapping[mapping >= 0]) != list(range(len(feet))):
+        raise RuntimeError("could not find one MuJoCo geom per foot shape")
+    return wp.array(mapping, dtype=wp.int32, device=device)

@@ -1,0 +1,77 @@
+"""Privileged quantities e_t for the baselines that may use them (never for SLR's policy).
+
+Layout of ``privileged`` (``PRIVILEGED_DIM = 10``): friction coefficient (1), restitution (1),
+foot heights above the terrain [m] (4, FL FR RL RR), foot contacts (4, 0 or 1).
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .terrain_height import terrain_height_at
+
+PRIVILEGED_DIM = 10
+
+
+@wp.kernel
+def foot_contact_kernel(
+    contact_count: wp.array[int],
+    contact_geom: wp.array[wp.vec2i],
+    contact_world: wp.array[int],
+    contact_dist: wp.array[float],
+    foot_of_geom: wp.array[wp.int32],
+    # outputs
+    foot_contact: wp.array2d[wp.int32],
+):
+    """Flag feet with a touching contact; launch dim naconmax.
+
+    ``foot_of_geom`` (ngeom) is the foot index (0..3) of a MuJoCo geom, -1 for other geoms.
+    ``foot_contact`` (N, 4) must be zeroed before the launch.
+    """
+    c = wp.tid()
+    if c >= contact_count[0] or contact_dist[c] > 0.0:
+        return
+    g = contact_geom[c]
+    w = contact_world[c]
+    if w < 0 or w >= foot_contact.shape[0]:
+        return
+    for side in range(2):
+        if g[side] >= 0:
+            f = foot_of_geom[g[side]]
+            if f >= 0:
+                foot_contact[w, f] = 1
+
+
+@wp.kernel
+def privileged_kernel(
+    heights: wp.array2d[wp.float32],
+    origin_x: float,
+    origin_y: float,
+    inv_scale: float,
+    foot_pos_w: wp.array2d[wp.vec3],
+    foot_radius: float,
+    foot_contact: wp.array2d[wp.int32],
+    friction: wp.array[float],
+    nominal_friction: float,
+    restitution: wp.array[float],
+    # outputs
+    foot_height: wp.array2d[float],
+    privileged: wp.array2d[float],
+):
+    """Assemble e_t (N, 10) and the foot heights (N, 4) [m, sole above ground]; launch dim N.
+
+    ``friction[env] < 0`` means not randomised: ``nominal_friction`` is reported instead.
+    """
+    env = wp.tid()
+    mu = friction[env]
+    if mu < 0.0:
+        mu = nominal_friction
+    privileged[env, 0] = mu
+    privileged[env, 1] = restitution[env]
+    for f in range(4):
+        p = foot_pos_w[env, f]
+        ground = terrain_height_at(heights, origin_x, origin_y, inv_scale, p[0], p[1])
+        h = p[2] - foot_radius - ground
+        foot_height[env, f] = h
+        privileged[env, 2 + f] = h
+        privileged[env, 6 + f] = float(foot_contact[env, f])

@@ -1,0 +1,65 @@
+"""Privileged quantities: kernel against NumPy, and the env's feet on the ground."""
+
+import dataclasses
+
+import numpy as np
+import torch
+import warp as wp
+
+from slr_warp.envs.config import go2_env, go2_eval_env
+from slr_warp.envs.go2_env import Go2Env
+from slr_warp.kernels import privileged as priv_k
+
+
+def test_privileged_kernel_matches_numpy():
+    # heights on a 0.5 m grid from origin (0, 0): h(x, y) = 0.1 x + 0.2 y is reproduced exactly by
+    # bilinear interpolation.
+    xs = np.arange(5) * 0.5
+    ys = np.arange(4) * 0.5
+    grid = (0.1 * xs[None, :] + 0.2 * ys[:, None]).astype(np.float32)
+    feet = np.array([[[0.3, 0.4, 0.5], [1.0, 1.2, 0.4], [1.9, 0.1, 0.3], [0.7, 0.7, 1.0]]], np.float32)
+    contact = np.array([[1, 0, 1, 0]], np.int32)
+    foot_height = wp.zeros((1, 4), dtype=float)
+    out = wp.zeros((1, 10), dtype=float)
+    wp.launch(
+        priv_k.privileged_kernel, dim=1,
+        inputs=[wp.array(grid), 0.0, 0.0, 2.0, wp.array(feet, dtype=wp.vec3), 0.02, wp.array(contact, dtype=wp.int32),
+                wp.array([-1.0], dtype=float), 0.8, wp.array([0.25], dtype=float)],
+        outputs=[foot_height, out],
+    )
+    ground = 0.1 * feet[0, :, 0] + 0.2 * feet[0, :, 1]
+    expected_h = feet[0, :, 2] - 0.02 - ground
+    np.testing.assert_allclose(foot_height.numpy()[0], expected_h, atol=1e-6)
+    np.testing.assert_allclose(out.numpy()[0], [0.8, 0.25, *expected_h, 1, 0, 1, 0], atol=1e-6)
+
+
+def test_foot_contact_kernel():
+    geoms = np.array([[0, 6], [10, 0], [0, 3], [0, 14]], np.int32)
+    worlds = np.array([0, 1, 1, 0], np.int32)
+    dist = np.array([-0.001, -0.002, -0.01, 0.003], np.float32)
+    foot_of_geom = -np.ones(19, np.int32)
+    foot_of_geom[[6, 10, 14, 18]] = [0, 1, 2, 3]
+    contact = wp.zeros((2, 4), dtype=wp.int32)
+    wp.launch(priv_k.foot_contact_kernel, dim=4,
+              inputs=[wp.array([4], dtype=int), wp.array(geoms, dtype=wp.vec2i), wp.array(worlds, dtype=int),
+                      wp.array(dist), wp.array(foot_of_geom, dtype=wp.int32)], outputs=[contact])
+    np.testing.assert_array_equal(contact.numpy(), [[1, 0, 0, 0], [0, 1, 0, 0]])
+
+
+def test_standing_robot_has_four_feet_on_the_ground():
+    cfg = dataclasses.replace(go2_eval_env(go2_env(num_envs=2)), use_cuda_graph=False)
+    env = Go2Env(cfg, "cpu")
+    env.reset()
+    for _ in range(60):
+        env.step(torch.zeros(2, 12))
+    e = env.privileged_t
+    assert torch.all(e[:, 6:] == 1), "all four feet touch the ground"
+    assert torch.all(e[:, 2:6].abs() < 0.01), "feet rest on the ground"
+    assert torch.allclose(e[:, 0], torch.full((2,), 0.8))  # nominal foot friction
+    # lifted 0.5 m: no contact, feet about 0.5 m up
+    q = env.state_0.joint_q.numpy().reshape(2, -1)
+    q[:, 2] += 0.5
+    wp.copy(env.state_0.joint_q, wp.array(q.ravel(), dtype=float))
+    env.step(torch.zeros(2, 12))
+    assert torch.all(e[:, 6:] == 0)
+    assert torch.all(e[:, 2:6] > 0.4)
