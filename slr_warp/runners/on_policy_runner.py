@@ -38,7 +38,7 @@ class OnPolicyRunner:
         if self._writer is None:
             from torch.utils.tensorboard import SummaryWriter
 
-            self._writer = SummaryWriter(log_dir=str(self.log_dir))
+            self._writer = SummaryWriter(log_dir=str(self.log_dir), flush_secs=10)
         return self._writer
 
     def _synchronize(self) -> None:
@@ -69,6 +69,16 @@ class OnPolicyRunner:
         first = self.iteration
         last = self.iteration + num_iterations
         steps_per_iteration = self.storage.num_steps * self.env.num_envs
+        try:
+            self._loop(num_iterations, history, start, first, last, steps_per_iteration)
+        except KeyboardInterrupt:
+            self.console.print(f"interrupted at iteration {self.iteration}: writing a checkpoint")
+            self.save(self.log_dir / f"model_{self.iteration}.pt")
+        self.writer.flush()
+        return history
+
+    def _loop(self, num_iterations: int, history: list, start: float, first: int, last: int,
+              steps_per_iteration: int) -> None:
         for _ in range(num_iterations):
             t0 = time.perf_counter()
             self.collect()
@@ -95,8 +105,6 @@ class OnPolicyRunner:
             self._print(scalars, first, last, time.perf_counter() - start)
             if self.iteration % self.cfg.runner.save_interval == 0 or self.iteration == last:
                 self.save(self.log_dir / f"model_{self.iteration}.pt")
-        self.writer.flush()
-        return history
 
     def _print(self, s: dict[str, float], first: int, last: int, elapsed: float) -> None:
         done = self.iteration - first
