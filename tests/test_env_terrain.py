@@ -1,0 +1,64 @@
+"""The Go2 env on heightfield terrain: the rough grid, the curriculum over resets, a USD scene."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from slr_warp.envs.factory import TerrainSpecError, make_env
+from slr_warp.runners.config import train_config
+from slr_warp.terrains.cli import main as terrain_main
+
+
+def terrain_env(spec, num_envs=8, episode_length_s=1.0):
+    cfg = train_config("slr", num_envs=num_envs, seed=2, terrain=spec)
+    cfg.env = dataclasses.replace(cfg.env, episode_length_s=episode_length_s)
+    return make_env(cfg, "cpu")
+
+
+def test_rough_grid_runs_without_nans_and_the_curriculum_moves_levels():
+    env = terrain_env("rough")
+    curriculum = env.terrain.curriculum
+    start = curriculum.levels.numpy().copy()
+    assert start.min() >= 0 and start.max() <= 5
+    # every env spawns on its cell: base above the cell origin
+    origins = env.spawn_origin.numpy()
+    assert np.all(np.abs(env.base_pos.numpy()[:, :2] - origins[:, :2]) <= 1.0 + 1e-5)
+    generator = torch.Generator().manual_seed(0)
+    levels_seen = [start]
+    for _ in range(3 * env.max_episode_steps + 2):
+        obs, reward, done, _ = env.step(0.3 * torch.randn(env.num_envs, 12, generator=generator))
+        assert torch.isfinite(obs).all() and torch.isfinite(reward).all()
+        levels_seen.append(curriculum.levels.numpy().copy())
+    assert env.diverged_worlds() == 0
+    levels_seen = np.array(levels_seen)
+    assert np.any(levels_seen != start), "the curriculum must change levels over resets"
+    # levels move by at most one per reset (or jump to a random level only past the top)
+    steps = np.abs(np.diff(levels_seen, axis=0))
+    assert steps.max() <= 1
+    assert env.mean_terrain_level() == pytest.approx(levels_seen[-1].mean(), abs=1e-5)
+    # the base height above the terrain is measured against the heightfield, not z = 0
+    assert np.all(np.abs(env.base_height.numpy()) < 0.6)
+
+
+def test_env_runs_on_a_usd_scene_from_the_terrain_cli(tmp_path):
+    scene = tmp_path / "stairs.usda"
+    code = terrain_main([str(scene), "--levels", "2", "--columns", "2", "--types", "stairs_up=1.0",
+                         "--border", "2", "--seed", "3"])
+    assert code == 0 and scene.is_file()
+    env = terrain_env(str(scene), num_envs=4)
+    grid = env.terrain.terrain
+    assert grid.level_count == 2 and grid.column_count == 2
+    for _ in range(5):
+        obs, *_ = env.step(torch.zeros(4, 12))
+    assert torch.isfinite(obs).all()
+
+
+def test_bad_terrain_spec_is_a_clear_error(tmp_path):
+    with pytest.raises(TerrainSpecError, match="unknown terrain"):
+        terrain_env("moon")
+    foreign = tmp_path / "foreign.usda"
+    foreign.write_text("#usda 1.0\ndef Xform \"World\" {}\n")
+    with pytest.raises(TerrainSpecError, match="foreign.usda"):
+        terrain_env(str(foreign))
