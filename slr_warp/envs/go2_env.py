@@ -15,6 +15,7 @@ import torch
 import warp as wp
 
 import newton
+from slr_warp.envs import env_state
 from slr_warp.envs.config import EnvConfig, validate
 from slr_warp.envs.device import resolve_device, share_stream_with_torch
 from slr_warp.envs.randomization import DomainRandomizer
@@ -462,68 +463,13 @@ class Go2Env:
             self.done.zero_()
         return self.obs_t, self.history_t
 
-    def _carried_arrays(self) -> dict[str, wp.array]:
-        """Every array whose value carries from one step to the next (the env's full state)."""
-        return {
-            "joint_q": self.state_0.joint_q,
-            "joint_qd": self.state_0.joint_qd,
-            "qacc_warmstart": self.solver.mjw_data.qacc_warmstart,
-            "actions": self.actions,
-            "actions_prev": self.actions_prev,
-            "actions_prev2": self.actions_prev2,
-            "joint_vel": self.joint_vel,
-            "commands": self.commands,
-            "heading_target": self.heading_target,
-            "episode_step": self.episode_step,
-            "step_counter": self.step_counter,
-            "diverged_count": self.diverged_count,
-            "episode_sums": self.reward_computer.episode_sums,
-            "obs": self.obs,
-            "history": self.history,
-            "spawn_origin": self.spawn_origin,
-            "kp": self.kp,
-            "kd": self.kd,
-            "motor_strength": self.motor_strength,
-            "joint_targets_prev": self.joint_targets_prev,
-            "delay": self.randomizer.delay,
-            "external_force": self.randomizer.external_force,
-            "friction": self.randomizer.friction,
-            "restitution": self.randomizer.restitution,
-            "payload": self.randomizer.payload,
-            "com_offset": self.randomizer.com_offset,
-            "body_mass": self.model.body_mass,
-            "body_inv_mass": self.model.body_inv_mass,
-            "body_com": self.model.body_com,
-            "body_inertia": self.model.body_inertia,
-            "body_inv_inertia": self.model.body_inv_inertia,
-            "shape_material_mu": self.model.shape_material_mu,
-            "geom_solref": self.solver.mjw_model.geom_solref,
-        }
-
     def state_dict(self) -> dict[str, torch.Tensor]:
         """Copies of the env's full state, so that a resumed run continues the same trajectories."""
-        return {name: wp.to_torch(a).clone() for name, a in self._carried_arrays().items()}
+        return env_state.state_dict(self)
 
     def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
-        """Restore a :meth:`state_dict`; shapes must match (same env count and model).
-
-        The randomised model properties are handed to the solver again; the contact damping
-        (restitution) is restored after that, since the solver rewrites it from the materials.
-        """
-        arrays = self._carried_arrays()
-        for name, array in arrays.items():
-            if name not in state:
-                raise KeyError(f"env state lacks '{name}'")
-            view = wp.to_torch(array)
-            value = state[name]
-            if tuple(value.shape) != tuple(view.shape):
-                raise ValueError(f"env state '{name}' has shape {tuple(value.shape)}, this env {tuple(view.shape)}")
-            view.copy_(value.to(view.device))
-        with wp.ScopedDevice(self.device):
-            self.solver.notify_model_changed(
-                newton.ModelFlags.BODY_INERTIAL_PROPERTIES | newton.ModelFlags.SHAPE_PROPERTIES
-            )
-        wp.to_torch(arrays["geom_solref"]).copy_(state["geom_solref"].to(self.obs_t.device))
+        """Restore a :meth:`state_dict` (same env count and model)."""
+        env_state.load_state_dict(self, state)
 
     def randomize_model(self) -> None:
         """Redraw the randomised model properties of every env (outside the step graph)."""

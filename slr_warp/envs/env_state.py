@@ -1,0 +1,76 @@
+"""Save and restore everything a Go2Env carries from step to step (for exact resume)."""
+
+from __future__ import annotations
+
+import torch
+import warp as wp
+
+import newton
+
+
+def carried_arrays(env) -> dict[str, wp.array]:
+    """Every array whose value carries from one step to the next (the env's full state)."""
+    arrays = {
+        "joint_q": env.state_0.joint_q,
+        "joint_qd": env.state_0.joint_qd,
+        "qacc_warmstart": env.solver.mjw_data.qacc_warmstart,
+        "actions": env.actions,
+        "actions_prev": env.actions_prev,
+        "actions_prev2": env.actions_prev2,
+        "joint_vel": env.joint_vel,
+        "commands": env.commands,
+        "heading_target": env.heading_target,
+        "episode_step": env.episode_step,
+        "step_counter": env.step_counter,
+        "diverged_count": env.diverged_count,
+        "episode_sums": env.reward_computer.episode_sums,
+        "obs": env.obs,
+        "history": env.history,
+        "spawn_origin": env.spawn_origin,
+        "kp": env.kp,
+        "kd": env.kd,
+        "motor_strength": env.motor_strength,
+        "joint_targets_prev": env.joint_targets_prev,
+        "delay": env.randomizer.delay,
+        "external_force": env.randomizer.external_force,
+        "friction": env.randomizer.friction,
+        "restitution": env.randomizer.restitution,
+        "payload": env.randomizer.payload,
+        "com_offset": env.randomizer.com_offset,
+        "body_mass": env.model.body_mass,
+        "body_inv_mass": env.model.body_inv_mass,
+        "body_com": env.model.body_com,
+        "body_inertia": env.model.body_inertia,
+        "body_inv_inertia": env.model.body_inv_inertia,
+        "shape_material_mu": env.model.shape_material_mu,
+        "geom_solref": env.solver.mjw_model.geom_solref,
+    }
+    if env.terrain is not None:
+        c = env.terrain.curriculum
+        arrays.update({"terrain_levels": c.levels, "terrain_rng": c.rng_state, "terrain_mean_level": c.mean_level})
+    return arrays
+
+def state_dict(env) -> dict[str, torch.Tensor]:
+    """Copies of the env's full state, so that a resumed run continues the same trajectories."""
+    return {name: wp.to_torch(a).clone() for name, a in carried_arrays(env).items()}
+
+def load_state_dict(env, state: dict[str, torch.Tensor]) -> None:
+    """Restore a :meth:`state_dict`; shapes must match (same env count and model).
+
+    The randomised model properties are handed to the solver again; the contact damping
+    (restitution) is restored after that, since the solver rewrites it from the materials.
+    """
+    arrays = carried_arrays(env)
+    for name, array in arrays.items():
+        if name not in state:
+            raise KeyError(f"env state lacks '{name}'")
+        view = wp.to_torch(array)
+        value = state[name]
+        if tuple(value.shape) != tuple(view.shape):
+            raise ValueError(f"env state '{name}' has shape {tuple(value.shape)}, this env {tuple(view.shape)}")
+        view.copy_(value.to(view.device))
+    with wp.ScopedDevice(env.device):
+        env.solver.notify_model_changed(
+            newton.ModelFlags.BODY_INERTIAL_PROPERTIES | newton.ModelFlags.SHAPE_PROPERTIES
+        )
+    wp.to_torch(arrays["geom_solref"]).copy_(state["geom_solref"].to(env.obs_t.device))
