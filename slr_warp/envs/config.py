@@ -147,7 +147,7 @@ class SolverConfig:
     nconmax: int = 32
     njmax: int = 160
     iterations: int = 10
-    ls_iterations: int = 10
+    ls_iterations: int = 20
     integrator: str = "implicitfast"
     cone: str = "pyramidal"
 

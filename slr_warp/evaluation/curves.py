@@ -1,0 +1,158 @@
+"""Training curves from TensorBoard event files: mean ± std over the runs of each label.
+
+A run is a directory holding ``events.out.tfevents.*`` files (the runner's log dir). Runs are
+grouped by a label (``label=path`` on the command line, else the ``algo`` of the run's
+``config.json``, else the directory name). Each run's scalar series is linearly interpolated on
+the union of the group's iterations, within the run's own range (NaN outside it); the band is
+the mean ± std (population) over the runs that cover an iteration.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slr_warp.evaluation.plotting import new_figure, save_figure
+
+__all__ = ["DEFAULT_TAGS", "RunCurves", "group_mean_std", "parse_run_argument", "plot_curves", "read_run", "smooth"]
+
+DEFAULT_TAGS = ("episode/reward", "terrain/mean_level")
+"""Scalars plotted by default: mean episode reward and mean terrain level."""
+
+
+@dataclass
+class RunCurves:
+    """The scalar series of one run: tag -> (iterations (T,) int, values (T,) float)."""
+
+    label: str
+    path: Path
+    series: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+
+def run_label(path: Path) -> str:
+    """``algo`` from the run's config.json, else the directory name."""
+    config = path / "config.json"
+    if config.is_file():
+        try:
+            return str(json.loads(config.read_text())["algo"])
+        except (ValueError, KeyError):
+            pass
+    return path.name
+
+
+def parse_run_argument(text: str) -> tuple[str | None, Path]:
+    """``label=path`` -> (label, path); ``path`` -> (None, path)."""
+    label, sep, rest = text.partition("=")
+    if sep and label and not Path(text).exists():
+        return label, Path(rest)
+    return None, Path(text)
+
+
+def read_run(path: str | Path, tags: Sequence[str] = DEFAULT_TAGS, label: str | None = None) -> RunCurves:
+    """Read ``tags`` from every event file in ``path`` (not its subdirectories).
+
+    Steps logged twice (a resumed run) keep the last value. Raises FileNotFoundError when
+    ``path`` holds no event file.
+    """
+    from tensorboard.backend.event_processing.event_accumulator import SCALARS, EventAccumulator
+
+    path = Path(path)
+    files = sorted(path.glob("events.out.tfevents.*")) if path.is_dir() else []
+    if not files:
+        raise FileNotFoundError(f"no TensorBoard event files (events.out.tfevents.*) in '{path}'")
+    values: dict[str, dict[int, float]] = {tag: {} for tag in tags}
+    for file in files:
+        accumulator = EventAccumulator(str(file), size_guidance={SCALARS: 0})
+        accumulator.Reload()
+        available = set(accumulator.Tags().get("scalars", []))
+        for tag in tags:
+            if tag in available:
+                for event in accumulator.Scalars(tag):
+                    values[tag][int(event.step)] = float(event.value)
+    run = RunCurves(label or run_label(path), path)
+    for tag, by_step in values.items():
+        if by_step:
+            steps = np.array(sorted(by_step), dtype=np.int64)
+            run.series[tag] = (steps, np.array([by_step[s] for s in steps], dtype=np.float64))
+    return run
+
+
+def smooth(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing moving average over ``window`` points (the first points average what exists);
+    NaNs are ignored."""
+    if window <= 1:
+        return values
+    out = np.empty_like(values)
+    for i in range(values.size):
+        chunk = values[max(0, i - window + 1): i + 1]
+        finite = chunk[np.isfinite(chunk)]
+        out[i] = finite.mean() if finite.size else np.nan
+    return out
+
+
+def group_mean_std(runs: Sequence[RunCurves], tag: str,
+                   window: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(iterations (T,), mean (T,), std (T,), run count (T,)) of ``tag`` over ``runs``.
+
+    Empty arrays when no run has the tag.
+    """
+    series = [run.series[tag] for run in runs if tag in run.series]
+    if not series:
+        empty = np.zeros(0)
+        return empty.astype(np.int64), empty, empty, empty.astype(np.int64)
+    steps = np.unique(np.concatenate([s for s, _ in series]))
+    table = np.full((len(series), steps.size), np.nan)
+    for k, (s, v) in enumerate(series):
+        inside = (steps >= s[0]) & (steps <= s[-1])
+        table[k, inside] = smooth(np.interp(steps[inside], s, v), window)
+    count = np.isfinite(table).sum(0)
+    with np.errstate(invalid="ignore"):
+        mean = np.nansum(table, 0) / np.maximum(count, 1)
+        deviation = np.where(np.isfinite(table), table - mean, 0.0)
+        std = np.sqrt((deviation ** 2).sum(0) / np.maximum(count, 1))
+    mean[count == 0] = np.nan
+    std[count == 0] = np.nan
+    return steps, mean, std, count
+
+
+def plot_curves(runs: Sequence[RunCurves], path: str | Path, tags: Sequence[str] = DEFAULT_TAGS,
+                window: int = 1, size_px: tuple[int, int] = (1400, 500)) -> dict[str, Any]:
+    """One panel per tag, one line (mean) and band (± std) per label; returns a JSON-ready
+    summary: per label and tag, the run count and the final mean/std."""
+    groups: dict[str, list[RunCurves]] = {}
+    for run in runs:
+        groups.setdefault(run.label, []).append(run)
+    figure = new_figure(*size_px)
+    axes = figure.subplots(1, len(tags), squeeze=False)[0]
+    summary: dict[str, Any] = {}
+    for ax, tag in zip(axes, tags):
+        drawn = False
+        for k, (label, members) in enumerate(groups.items()):
+            steps, mean, std, count = group_mean_std(members, tag, window)
+            entry = summary.setdefault(label, {"runs": [str(m.path) for m in members]})
+            if steps.size == 0:
+                entry[tag] = None
+                continue
+            colour = f"C{k % 10}"
+            runs_with_tag = sum(tag in m.series for m in members)
+            ax.plot(steps, mean, color=colour, label=f"{label} (n={runs_with_tag})")
+            ax.fill_between(steps, mean - std, mean + std, color=colour, alpha=0.25, linewidth=0)
+            entry[tag] = {"run_count": runs_with_tag, "last_iteration": int(steps[-1]),
+                          "final_mean": float(mean[-1]), "final_std": float(std[-1])}
+            drawn = True
+        ax.set_xlabel("iteration")
+        ax.set_ylabel(tag)
+        ax.set_title(tag)
+        ax.grid(alpha=0.3)
+        if drawn:
+            ax.legend(fontsize="small")
+        else:
+            ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", va="center")
+    figure.suptitle("training curves: mean ± std over runs")
+    save_figure(figure, path)
+    return summary

@@ -1,0 +1,123 @@
+"""Play a policy with scripted commands and record the motion as a USD file.
+
+The rollout uses the evaluation env config (no noise, randomisation or pushes) and a command
+script: a list of (vx [m/s], vy [m/s], yaw rate [rad/s], duration [s]) segments given to every
+robot in turn (a robot that falls is reset and continues the script). Every policy step is one
+USD time sample (50 per second at the default 50 Hz policy rate), written by Newton's
+``ViewerUSD`` with the robots and the terrain; open it in any USD viewer (usdview, Omniverse,
+Blender). On a ground plane all robots start at the origin, so the recording spreads them
+``spacing`` metres apart along y; on a heightfield they keep their true positions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from slr_warp.evaluation.loading import load_actor
+from slr_warp.evaluation.rollout import duration_steps, evaluation_config, scripted_commands_config, set_commands
+
+__all__ = ["CommandSegment", "DEFAULT_SCRIPT", "parse_segment", "record_usd"]
+
+
+@dataclass(frozen=True)
+class CommandSegment:
+    """Command (vx [m/s], vy [m/s], yaw rate [rad/s]) held for ``duration_s`` seconds."""
+
+    vx: float
+    vy: float
+    yaw_rate: float
+    duration_s: float
+
+    def __post_init__(self) -> None:
+        if not self.duration_s > 0.0:
+            raise ValueError(f"a command segment needs a positive duration, got {self.duration_s}")
+
+
+DEFAULT_SCRIPT: tuple[CommandSegment, ...] = (
+    CommandSegment(0.6, 0.0, 0.0, 4.0),
+    CommandSegment(0.4, 0.0, 0.8, 3.0),
+    CommandSegment(0.0, 0.4, 0.0, 3.0),
+    CommandSegment(0.0, 0.0, 0.0, 2.0),
+)
+"""Walk forward, turn left while walking, side-step left, stand (12 s)."""
+
+
+def parse_segment(text: str) -> CommandSegment:
+    """``"vx,vy,yaw_rate:seconds"`` (e.g. ``"0.5,0,0:3"``) -> CommandSegment."""
+    command, sep, seconds = text.partition(":")
+    parts = command.split(",")
+    if not sep or len(parts) != 3:
+        raise ValueError(f"bad command segment {text!r}: expected vx,vy,yaw_rate:seconds (e.g. 0.5,0,0:3)")
+    try:
+        return CommandSegment(float(parts[0]), float(parts[1]), float(parts[2]), float(seconds))
+    except ValueError as exc:
+        raise ValueError(f"bad command segment {text!r}: {exc}") from exc
+
+
+def _ground(spec: str, seed: int):
+    """``terrain_from_spec``, plus ``"tests"``: the terrain-test tracks (robots spread over them)."""
+    from slr_warp.envs.terrain import HeightfieldTerrain, terrain_from_spec
+
+    if spec == "tests":
+        from slr_warp.evaluation.terrain_suite import build_test_terrain, default_suite
+
+        return HeightfieldTerrain(build_test_terrain(default_suite(), seed=seed).terrain, curriculum=False)
+    return terrain_from_spec(spec, seed=seed)
+
+
+def record_usd(policy_path: str | Path, out_path: str | Path, script: Sequence[CommandSegment] = DEFAULT_SCRIPT,
+               num_envs: int = 2, terrain: str = "plane", device: str = "cpu", seed: int = 1,
+               spacing: float = 2.0) -> dict[str, Any]:
+    """Roll out ``policy_path`` (checkpoint or exported TorchScript) and write ``out_path`` (.usd,
+    .usda or .usdc). Returns a summary: frames, fps, duration [s], falls and the final base
+    positions [m]."""
+    import newton.viewer
+    import warp as wp
+
+    from slr_warp.envs.go2_env import Go2Env
+
+    if not script:
+        raise ValueError("the command script is empty")
+    actor = load_actor(policy_path, device)
+    duration = sum(s.duration_s for s in script)
+    cfg = scripted_commands_config(evaluation_config(actor.env_cfg, num_envs, seed=seed, duration_s=duration))
+    ground = _ground(terrain, seed)
+    env = Go2Env(cfg, device=device, terrain=ground)
+    fps = int(round(1.0 / cfg.policy_dt))
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    viewer = newton.viewer.ViewerUSD(str(out_path), fps=fps, up_axis="Z", num_frames=None)
+    viewer.set_model(env.model)
+    viewer.set_world_offsets((0.0, spacing, 0.0) if ground is None else (0.0, 0.0, 0.0))
+    env.reset()
+    falls = torch.zeros(num_envs, dtype=torch.int64, device=env.obs_t.device)
+    frame = 0
+    viewer.begin_frame(0.0)
+    viewer.log_state(env.state_0)
+    viewer.end_frame()
+    with torch.inference_mode():
+        for k, segment in enumerate(script):
+            command = torch.tensor([segment.vx, segment.vy, segment.yaw_rate], device=env.obs_t.device)
+            command = command.expand(num_envs, 3).clone()
+            set_commands(env, command, just_reset=k == 0)
+            for _ in range(duration_steps(segment.duration_s, cfg.policy_dt)):
+                _, _, done, info = env.step(actor.act(env.obs_t, env.history_t))
+                frame += 1
+                viewer.begin_frame(frame * cfg.policy_dt)
+                viewer.log_state(env.state_0)
+                viewer.end_frame()
+                if bool(done.any()):
+                    falls += info["terminated"].long()
+                    set_commands(env, command, done.bool(), just_reset=True)
+    viewer.close()
+    return {
+        "usd": str(out_path), "frames": frame + 1, "fps": fps, "duration_s": frame * cfg.policy_dt,
+        "num_envs": num_envs, "terrain": terrain, "method": actor.method, "policy": str(policy_path),
+        "falls": falls.cpu().tolist(), "final_base_pos_m": wp.to_torch(env.base_pos).cpu().tolist(),
+        "script": [s.__dict__ for s in script],
+    }
