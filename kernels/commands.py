@@ -2,7 +2,7 @@
 
 A command is (vx [m/s], vy [m/s], yaw rate [rad/s]) in the base frame. It is resampled when an
 env's episode step is a multiple of the resample interval (step 0 included, so every reset draws a
-new command). In heading mode a target heading is drawn instead of a yaw rate, and the yaw-rate
+new command); an interval of 0 never resamples (commands set from outside). In heading mode a target heading is drawn instead of a yaw rate, and the yaw-rate
 command tracks it each step: ``clip(gain * wrap(heading - yaw), -limit, limit)``.
 """
 
@@ -53,7 +53,7 @@ def command_kernel(
     if only_masked != 0 and env_mask[env] == 0:
         return
     cmd = commands[env]
-    if episode_step[env] % resample_interval == 0:
+    if resample_interval > 0 and episode_step[env] % resample_interval == 0:
         rng = wp.rand_init(seed, (step_counter[0] * commands.shape[0] + env) * 4 + 1)
         vx = wp.randf(rng, lin_vel_x[0], lin_vel_x[1])
         vy = wp.randf(rng, lin_vel_y[0], lin_vel_y[1])
@@ -67,3 +67,33 @@ def command_kernel(
         err = wrap_to_pi(heading_target[env] - yaw_of(base_quat[env]))
         cmd = wp.vec3(cmd[0], cmd[1], wp.clamp(heading_gain * err, -yaw_rate_limit, yaw_rate_limit))
     commands[env] = cmd
+
+
+@wp.kernel
+def set_commands_kernel(
+    new_commands: wp.array2d[float],
+    mask: wp.array[wp.int32],
+    lin_scale: float,
+    yaw_scale: float,
+    # outputs
+    commands: wp.array[wp.vec3],
+    obs: wp.array2d[float],
+    history: wp.array3d[float],
+):
+    """Set the commands of masked envs and patch them into o_t and the newest history row.
+
+    ``new_commands`` (N, 3) [m/s, m/s, rad/s]; o_t holds the commands at columns 6..8, scaled by
+    (lin_scale, lin_scale, yaw_scale). Launch dim N.
+    """
+    env = wp.tid()
+    if mask[env] == 0:
+        return
+    c = wp.vec3(new_commands[env, 0], new_commands[env, 1], new_commands[env, 2])
+    commands[env] = c
+    last = history.shape[1] - 1
+    for k in range(3):
+        scale = lin_scale
+        if k == 2:
+            scale = yaw_scale
+        obs[env, 6 + k] = c[k] * scale
+        history[env, last, 6 + k] = c[k] * scale

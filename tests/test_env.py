@@ -181,3 +181,37 @@ def test_cuda_without_gpu_is_a_clear_error():
         resolve_device("cuda")
     with pytest.raises(DeviceError, match="unknown device"):
         resolve_device("tpu")
+
+
+def test_set_commands_reaches_the_observation_at_once_and_stays():
+    cfg = go2_eval_env(go2_env(num_envs=3, seed=4))
+    cfg = dataclasses.replace(cfg, commands=dataclasses.replace(cfg.commands, heading_mode=False, resample_time_s=0.0))
+    env = Go2Env(cfg, device="cpu")
+    env.reset()
+    before = env.commands_t.clone()
+    cmd = torch.tensor([[0.5, -0.2, 0.3], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    env.set_commands(cmd, mask=torch.tensor([True, False, True]))
+    expected = torch.stack([cmd[0], before[1], cmd[2]])
+    torch.testing.assert_close(env.commands_t, expected)
+    scale = torch.tensor([2.0, 2.0, 0.25])
+    torch.testing.assert_close(env.obs_t[:, 6:9], expected * scale)
+    torch.testing.assert_close(env.history_t[:, -1, 6:9], expected * scale)
+    for _ in range(3):
+        obs, *_ = env.step(torch.zeros(3, 12))
+    torch.testing.assert_close(env.commands_t, expected)  # never resampled
+    env.reset(torch.tensor([True, True, True]))
+    torch.testing.assert_close(env.commands_t, expected)  # not even at a reset
+    torch.testing.assert_close(env.obs_t[:, 6:9], expected * scale)
+
+
+def test_end_base_pos_keeps_the_position_before_a_reset():
+    env = make_env(num_envs=2, episode_length_s=0.1)  # 5 policy steps
+    env.reset()
+    for _ in range(4):
+        env.step(torch.zeros(2, 12))
+    last = env.base_pos_t.clone()
+    _, _, done, _ = env.step(torch.zeros(2, 12))
+    assert done.all()
+    # the respawned base is at the spawn height; the end-of-episode one had sagged to standing
+    assert torch.all(env.base_pos_t[:, 2] > env.end_base_pos_t[:, 2] + 0.05)
+    assert torch.all((env.end_base_pos_t - last).norm(dim=1) < 0.05)

@@ -203,7 +203,8 @@ def go2_eval_env(cfg: EnvConfig) -> EnvConfig:
         observations=dataclasses.replace(cfg.observations, add_noise=False),
         randomization=no_randomization(),
         init_state=dataclasses.replace(
-            cfg.init_state, joint_pos_factor=(1.0, 1.0), xy_offset=0.0, base_lin_vel=0.0, base_ang_vel=0.0
+            cfg.init_state, joint_pos_factor=(1.0, 1.0), xy_offset=0.0, base_lin_vel=0.0, base_ang_vel=0.0,
+            randomize_yaw=False,
         ),
     )
     return out

@@ -124,6 +124,7 @@ class Go2Env:
         self.joint_torques = zeros((n, ACTION_DIM))
 
         self.base_pos = zeros(n, wp.vec3)
+        self.end_base_pos = zeros(n, wp.vec3)  # base position at the end of the step, before resets
         self.base_quat = zeros(n, wp.quat)
         self.base_lin_vel_b = zeros(n, wp.vec3)
         self.base_ang_vel_b = zeros(n, wp.vec3)
@@ -183,6 +184,8 @@ class Go2Env:
         self.episode_step_t = t(self.episode_step)
         self.commands_t = t(self.commands)
         self.commands_2d = wp.from_torch(self.commands_t)
+        self.base_pos_t = t(self.base_pos)
+        self.end_base_pos_t = t(self.end_base_pos)
         self.base_lin_vel_t = t(self.base_lin_vel_b)
         self.base_ang_vel_t = t(self.base_ang_vel_b)
         self.diverged_count_t = t(self.diverged_count)
@@ -358,7 +361,7 @@ class Go2Env:
             cmd_k.command_kernel,
             dim=self.num_envs,
             inputs=[
-                self.base_quat, self.episode_step, max(1, round(c.resample_time_s / self.cfg.policy_dt)),
+                self.base_quat, self.episode_step, self._resample_interval(),
                 wp.vec2(*c.lin_vel_x), wp.vec2(*c.lin_vel_y), wp.vec2(*c.ang_vel_yaw), wp.vec2(*c.heading),
                 int(c.heading_mode), c.heading_gain, c.yaw_rate_limit, c.min_lin_vel_norm, self.cfg.seed,
                 self.step_counter, self.done, int(only_reset),
@@ -384,11 +387,37 @@ class Go2Env:
         )
         wp.launch(obs_k.advance_counter_kernel, dim=1, outputs=[self.step_counter])
 
+    def _resample_interval(self) -> int:
+        """Command resampling period in policy steps; 0 (never) when ``resample_time_s <= 0``."""
+        t = self.cfg.commands.resample_time_s
+        return 0 if t <= 0 else max(1, round(t / self.cfg.policy_dt))
+
+    def set_commands(self, commands: torch.Tensor, mask: torch.Tensor | None = None) -> None:
+        """Set (vx, vy, yaw rate) of the envs in ``mask`` (all when None) now, between steps.
+
+        The observation and the newest history row see the new command at once. With
+        ``commands.resample_time_s <= 0`` and heading mode off, commands stay as set (also across
+        resets): the way to script evaluations.
+        """
+        n = self.num_envs
+        cmd = torch.as_tensor(commands, dtype=torch.float32, device=self.obs_t.device).reshape(n, 3).contiguous()
+        m = torch.ones(n, dtype=torch.int32, device=cmd.device) if mask is None else \
+            torch.as_tensor(mask, device=cmd.device).to(torch.int32).reshape(n).contiguous()
+        o = self.cfg.observations
+        with wp.ScopedDevice(self.device):
+            wp.launch(
+                cmd_k.set_commands_kernel,
+                dim=n,
+                inputs=[wp.from_torch(cmd), wp.from_torch(m), o.lin_vel_cmd_scale, o.yaw_cmd_scale],
+                outputs=[self.commands, self.obs, self.history],
+            )
+
     def _step_graph_body(self) -> None:
         wp.copy(self.joint_vel_prev, self.joint_vel)
         self._physics()
         self._base_state()
         self._kinematics()
+        wp.copy(self.end_base_pos, self.base_pos)
         self._privileged()
         self._terminations()
         self._rewards()
