@@ -7,7 +7,10 @@ position targets (B, 12) in radians, tree order::
     targets = default_joint_pos + action_scale * clip(mean, -action_clip, action_clip)
 
 where ``mean`` is the actor's deterministic action: ``actor([o_t, encoder(o^H)])`` for SLR and
-``actor(o_t)`` for plain PPO. The critic and the SLR transition model are left out. With
+the latent methods (implicit: the student phi(o^H); explicit: the estimator; HIM: [v~, z];
+combined methods: the concatenation) and ``actor(o_t)`` for plain PPO. The critic, the SLR
+transition model, the implicit teacher and HIM's target encoder and prototypes are left out:
+nothing privileged can reach the exported graph. With
 ``raw_actions=True`` the module returns ``mean`` itself (B, 12), the quantity that the next
 observation's "last action" block holds.
 
@@ -28,6 +31,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from slr_warp.algorithms.methods.policy import LatentActorCritic
 from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic
 from slr_warp.envs.config import EnvConfig
 from slr_warp.envs.go2_env import observation_scales
@@ -57,24 +61,38 @@ OBSERVATION_LAYOUT: tuple[tuple[str, int, str], ...] = (
 
 
 def method_name(policy: nn.Module) -> str:
-    """``"slr"`` for :class:`SLRActorCritic`, ``"ppo"`` for :class:`ActorCritic`."""
+    """``"slr"`` for :class:`SLRActorCritic`, ``"ppo"`` for :class:`ActorCritic`, the method's
+    name (``"explicit"``, ``"him"``, ...) for a :class:`LatentActorCritic`."""
     if isinstance(policy, SLRActorCritic):
         return "slr"
     if isinstance(policy, ActorCritic):
         return "ppo"
-    raise TypeError(f"cannot export a {type(policy).__name__}: expected SLRActorCritic or ActorCritic")
+    if isinstance(policy, LatentActorCritic):
+        return policy.method
+    raise TypeError(
+        f"cannot export a {type(policy).__name__}: expected SLRActorCritic, ActorCritic or LatentActorCritic"
+    )
+
+
+def _deployed_encoder(policy: nn.Module) -> nn.Module | None:
+    """The module flat history (B, H*O) -> actor latent of ``policy``; None for plain PPO."""
+    if isinstance(policy, SLRActorCritic):
+        return policy.encoder
+    if isinstance(policy, LatentActorCritic):
+        return policy.inference_encoder()
+    return None
 
 
 class DeployablePolicy(nn.Module):
     """Proprioception in, joint targets (or raw actions) out; a copy of the actor (and encoder).
 
     Args:
-        policy: a trained :class:`SLRActorCritic` or :class:`ActorCritic`; it is copied, never
-            modified.
+        policy: a trained :class:`SLRActorCritic`, :class:`ActorCritic` or
+            :class:`LatentActorCritic`; it is copied, never modified.
         default_joint_pos: (12,) nominal joint angles (rad), tree order.
         action_scale: rad per unit action.
         action_clip: actions are clipped to [-action_clip, action_clip] before scaling.
-        history_length: rows H of ``obs_history``; must match an SLR encoder's input.
+        history_length: rows H of ``obs_history``; must match the encoder's input.
         raw_actions: return the actor's mean action (B, 12) instead of joint targets.
     """
 
@@ -93,13 +111,14 @@ class DeployablePolicy(nn.Module):
         self.obs_dim = int(policy.obs_dim)
         self.action_dim = int(policy.action_dim)
         self.history_length = int(history_length)
-        if self.method == "slr" and policy.history_length != self.history_length:
+        encoder = _deployed_encoder(policy)
+        if encoder is not None and policy.history_length != self.history_length:
             raise ValueError(
                 f"the encoder reads {policy.history_length} observations, history_length is {history_length}"
             )
         device = policy.log_std.device
         self.actor = _frozen_copy(policy.actor)
-        self.encoder = _frozen_copy(policy.encoder) if self.method == "slr" else None
+        self.encoder = _frozen_copy(encoder) if encoder is not None else None
         if isinstance(default_joint_pos, Tensor):
             default = default_joint_pos.detach().to(device, torch.float32).reshape(-1)
         else:

@@ -1,8 +1,12 @@
-"""Configuration of the learning side: networks, PPO and the SLR triplet loss.
+"""Configuration of the learning side: networks, PPO, the SLR triplet loss and the baselines.
 
 Plain dataclasses whose defaults are the paper's numbers (SLR, CoRL 2024, appendix tables
 A3/A4, which match the rsl_rl PPO defaults). The functions at the bottom build the named
 variants; nothing is changed behind the caller's back (``__post_init__`` only validates).
+
+Methods (``AlgorithmConfig.method``): ``"ppo"`` (SLR w/o latent), ``"slr"``, and the paper's
+ablations ``"implicit"``, ``"explicit"``, ``"slr_explicit"``, ``"slr_implicit"`` plus
+``"him"`` (see :mod:`slr_warp.algorithms.methods`).
 """
 
 from __future__ import annotations
@@ -13,6 +17,12 @@ from typing import Literal
 AdvantageNormalization = Literal["batch", "minibatch", "none"]
 LearningRateSchedule = Literal["adaptive", "fixed"]
 TripletVariant = Literal["paper", "released"]
+Method = Literal["slr", "ppo", "implicit", "explicit", "slr_explicit", "slr_implicit", "him"]
+METHODS: tuple[str, ...] = (
+    "slr", "ppo", "implicit", "explicit", "slr_explicit", "slr_implicit", "him",
+)
+ESTIMATION_TARGETS: tuple[str, ...] = ("base_lin_vel", "privileged")
+"""Quantities an explicit estimator may regress (names of rollout extras)."""
 
 
 @dataclass
@@ -106,13 +116,119 @@ class SLRConfig:
 
 
 @dataclass
-class AlgorithmConfig:
-    """Everything the learning side needs, grouped (written next to checkpoints)."""
+class PrivilegedConfig:
+    """Sizes of the privileged quantities that training (never deployment) may read.
 
-    method: Literal["slr", "ppo"] = "slr"
+    e_t (``privileged_dim`` = 10, paper Sec. 4.2): friction, restitution, 4 foot heights above
+    the terrain [m], 4 foot contacts (0/1). The base linear velocity (3, body frame, m/s) is
+    always available as a target or critic input. ``critic_height_scan`` appends the terrain
+    height scan (``height_scan_dim`` = 17 x 11 points, m) to a privileged critic's input; the
+    env must then be built with ``EnvConfig.height_scan = True``.
+    """
+
+    privileged_dim: int = 10
+    height_scan_dim: int = 187
+    critic_height_scan: bool = False
+
+
+@dataclass
+class ImplicitConfig:
+    """Implicit privileged latent, one-stage regularised student (ROA-style).
+
+    Teacher l_t = mu(e_t) (RMA's environment-factor encoder: [256, 128] -> 8), trained by the
+    PPO gradient through actor and critic; student phi(o^H) ([256, 128] -> 8) trained by
+    ``student_coef * ||phi(o^H) - sg(l_t)||^2``; the teacher is pulled towards the student by
+    ``regularization_coef * ||l_t - sg(phi(o^H))||^2``. Rollouts and PPO use l_t; the
+    deployed policy uses phi(o^H).
+    """
+
+    latent_dim: int = 8
+    teacher_hidden_dims: tuple[int, ...] = (256, 128)
+    student_hidden_dims: tuple[int, ...] = (256, 128)
+    student_coef: float = 1.0
+    regularization_coef: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.latent_dim <= 0:
+            raise ValueError(f"latent_dim must be positive, got {self.latent_dim}")
+        if self.student_coef < 0.0 or self.regularization_coef < 0.0:
+            raise ValueError("implicit loss coefficients must be non-negative")
+
+
+@dataclass
+class ExplicitConfig:
+    """Explicit estimator e~ = phi(o^H) regressing ``targets`` (concurrent estimation).
+
+    ``targets`` are concatenated in order; default [base_lin_vel (3), e_t (10)] = 13 values in
+    their physical units (no normalisation). The estimator learns only from
+    ``coef * MSE``; the actor and critic read sg(e~). ``learning_rate`` gives the estimator its
+    own Adam group (fixed rate, own gradient clipping at ``max_grad_norm``) so that its
+    gradient never shrinks PPO's through the shared clip; ``None`` puts it in PPO's group.
+    """
+
+    hidden_dims: tuple[int, ...] = (256, 128)
+    targets: tuple[str, ...] = ESTIMATION_TARGETS
+    coef: float = 1.0
+    learning_rate: float | None = 1e-3
+    max_grad_norm: float = 1.0
+
+    def __post_init__(self) -> None:
+        unknown = [t for t in self.targets if t not in ESTIMATION_TARGETS]
+        if unknown or not self.targets:
+            raise ValueError(f"estimation targets must be a non-empty subset of {ESTIMATION_TARGETS}")
+
+
+@dataclass
+class HIMConfig:
+    """Hybrid Internal Model (HIM) estimator.
+
+    History encoder o^H -> [v~ (3), z (``latent_dim``)] ([128, 64] hidden), z L2-normalised;
+    target encoder o_{t+1} -> [128, 64] -> ``latent_dim``, normalised; ``num_prototypes``
+    learned unit prototypes; swapped-prediction loss with Sinkhorn-Knopp codes
+    (``sinkhorn_epsilon``, ``sinkhorn_iterations``) and softmax ``temperature`` (HIM's
+    released value 3.0; SwAV uses 0.1). Own Adam group (``learning_rate``, clipping at
+    ``max_grad_norm``) as HIM's separate estimator optimiser.
+    """
+
+    encoder_hidden_dims: tuple[int, ...] = (128, 64)
+    target_hidden_dims: tuple[int, ...] = (128, 64)
+    latent_dim: int = 16
+    num_prototypes: int = 32
+    temperature: float = 3.0
+    sinkhorn_epsilon: float = 0.05
+    sinkhorn_iterations: int = 3
+    velocity_coef: float = 1.0
+    swap_coef: float = 1.0
+    learning_rate: float | None = 1e-3
+    max_grad_norm: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.num_prototypes < 2 or self.latent_dim < 1:
+            raise ValueError("HIM needs at least two prototypes and a positive latent_dim")
+        if self.temperature <= 0.0 or self.sinkhorn_epsilon <= 0.0:
+            raise ValueError("temperature and sinkhorn_epsilon must be positive")
+
+
+@dataclass
+class AlgorithmConfig:
+    """Everything the learning side needs, grouped (written next to checkpoints).
+
+    Every method's section is present (unused ones keep their defaults) so that a saved
+    config always reads back into the same dataclasses.
+    """
+
+    method: Method = "slr"
     network: NetworkConfig = field(default_factory=NetworkConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     slr: SLRConfig = field(default_factory=SLRConfig)
+    privileged: PrivilegedConfig = field(default_factory=PrivilegedConfig)
+    implicit: ImplicitConfig = field(default_factory=ImplicitConfig)
+    explicit: ExplicitConfig = field(default_factory=ExplicitConfig)
+    him: HIMConfig = field(default_factory=HIMConfig)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}; choose from {METHODS}")
 
 
 def paper_network() -> NetworkConfig:
@@ -155,3 +271,32 @@ def slr_released() -> AlgorithmConfig:
 def ppo_baseline() -> AlgorithmConfig:
     """Plain PPO on o_t only (no encoder, no triplet loss)."""
     return AlgorithmConfig(method="ppo", network=paper_network(), ppo=paper_ppo())
+
+
+def implicit_baseline() -> AlgorithmConfig:
+    """Ablation "Implicit": teacher latent of e_t in training, regularised student deployed."""
+    return AlgorithmConfig(method="implicit", network=paper_network(), ppo=paper_ppo())
+
+
+def explicit_baseline() -> AlgorithmConfig:
+    """Ablation "Explicit": policy on [o_t, sg(e~)], e~ regressing [base_lin_vel, e_t]."""
+    return AlgorithmConfig(method="explicit", network=paper_network(), ppo=paper_ppo())
+
+
+def slr_with_explicit() -> AlgorithmConfig:
+    """Ablation "SLR w/ explicit": [o_t, sg(z), sg(e~)], triplet loss + estimation loss."""
+    return AlgorithmConfig(
+        method="slr_explicit", network=paper_network(), ppo=paper_ppo(), slr=paper_slr()
+    )
+
+
+def slr_with_implicit() -> AlgorithmConfig:
+    """Ablation "SLR w/ implicit": [o_t, sg(z), l_t], triplet loss + implicit losses."""
+    return AlgorithmConfig(
+        method="slr_implicit", network=paper_network(), ppo=paper_ppo(), slr=paper_slr()
+    )
+
+
+def him_baseline() -> AlgorithmConfig:
+    """HIM: policy on [o_t, sg(v~), sg(z)], privileged critic on [o_t, v, e_t]."""
+    return AlgorithmConfig(method="him", network=paper_network(), ppo=paper_ppo())

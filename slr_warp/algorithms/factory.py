@@ -1,14 +1,33 @@
-"""Build the policy and its PPO for a method name ("slr" or "ppo")."""
+"""Build the policy and its PPO, and the rollout storage, for a method name.
+
+Methods (``AlgorithmConfig.method``) and what each one trains are listed in
+:mod:`slr_warp.algorithms.methods.spec`.
+"""
 
 from __future__ import annotations
 
 import torch
 
 from slr_warp.algorithms.config import AlgorithmConfig
-from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic
-from slr_warp.algorithms.ppo import PPO, Extension
-from slr_warp.algorithms.slr import SLRLoss
+from slr_warp.algorithms.methods.spec import MethodSpec, build_method
+from slr_warp.algorithms.ppo import PPO
 from slr_warp.algorithms.storage import RolloutStorage
+
+
+def build_algorithm_and_spec(
+    cfg: AlgorithmConfig,
+    obs_dim: int = 45,
+    action_dim: int = 12,
+    history_length: int = 10,
+    device: torch.device | str = "cpu",
+) -> tuple[PPO, MethodSpec]:
+    """The method's policy on ``device`` wrapped in PPO with its extensions, and its spec.
+
+    Extension names (log prefixes): ``"slr"`` (triplet loss), ``"explicit"``,
+    ``"implicit"``, ``"him"``; plain ``"ppo"`` has none.
+    """
+    method = build_method(cfg, obs_dim, action_dim, history_length)
+    return PPO(method.policy.to(device), cfg.ppo, method.extensions), method.spec
 
 
 def build_algorithm(
@@ -18,20 +37,16 @@ def build_algorithm(
     history_length: int = 10,
     device: torch.device | str = "cpu",
 ) -> PPO:
-    """The method's policy on ``device`` wrapped in PPO with the method's extensions.
+    """The method's policy on ``device`` wrapped in PPO with the method's extensions."""
+    return build_algorithm_and_spec(cfg, obs_dim, action_dim, history_length, device)[0]
 
-    ``"slr"``: :class:`SLRActorCritic` + the triplet loss under the extension name ``"slr"``;
-    ``"ppo"``: :class:`ActorCritic` on o_t only, no extension.
-    """
-    extensions: dict[str, Extension] = {}
-    if cfg.method == "slr":
-        policy = SLRActorCritic(obs_dim, action_dim, history_length, cfg.network)
-        extensions["slr"] = SLRLoss(cfg.slr)
-    elif cfg.method == "ppo":
-        policy = ActorCritic(obs_dim, action_dim, cfg.network)
-    else:
-        raise ValueError(f"unknown method {cfg.method!r}")
-    return PPO(policy.to(device), cfg.ppo, extensions)
+
+def method_spec(
+    cfg: AlgorithmConfig, obs_dim: int = 45, action_dim: int = 12, history_length: int = 10
+) -> MethodSpec:
+    """The :class:`MethodSpec` of ``cfg.method``; leaves the global torch RNG untouched."""
+    with torch.random.fork_rng(devices=[]):
+        return build_method(cfg, obs_dim, action_dim, history_length).spec
 
 
 def build_storage(
@@ -41,9 +56,13 @@ def build_storage(
     action_dim: int = 12,
     history_length: int = 10,
     device: torch.device | str = "cpu",
+    spec: MethodSpec | None = None,
 ) -> RolloutStorage:
-    """Rollout storage sized by ``cfg.ppo.num_steps_per_env``; keeps histories for SLR."""
-    history_shape = (history_length, obs_dim) if cfg.method == "slr" else None
+    """Rollout storage sized by ``cfg.ppo.num_steps_per_env``; keeps histories and the
+    method's extras as ``spec`` (built from ``cfg`` when not given) asks."""
+    spec = spec or method_spec(cfg, obs_dim, action_dim, history_length)
+    history_shape = (history_length, obs_dim) if spec.uses_history else None
     return RolloutStorage(
-        cfg.ppo.num_steps_per_env, num_envs, obs_dim, history_shape, action_dim, device
+        cfg.ppo.num_steps_per_env, num_envs, obs_dim, history_shape, action_dim, device,
+        extra_fields=spec.extra_fields,
     )

@@ -3,21 +3,26 @@
 Shapes: ``B`` batch (environments or flattened samples), ``O`` observation size (45),
 ``H`` history length (10), ``A`` action size (12), ``Z`` latent size (20).
 
-Both policies share one interface, so PPO does not know which method it trains:
+All policies share one interface, so PPO does not know which method it trains:
 
-* ``act(obs, history) -> PolicyStep``: sampled actions, their log-probabilities, values and
-  the Gaussian's mean/std (stored for the KL of the adaptive learning rate);
-* ``act_inference(obs, history) -> Tensor``: the deterministic mean action (B, A);
-* ``evaluate(obs, history, actions) -> PolicyEvaluation``: log-probabilities, entropy,
-  values, mean and std of the current policy for stored actions;
-* ``value(obs, history) -> Tensor``: V (B,), e.g. to bootstrap the last step.
+* ``act(obs, history, privileged=None) -> PolicyStep``: sampled actions, their
+  log-probabilities, values and the Gaussian's mean/std (stored for the KL of the adaptive
+  learning rate);
+* ``act_inference(obs, history) -> Tensor``: the deterministic mean action (B, A) from
+  proprioception only (what a deployed policy computes);
+* ``evaluate(obs, history, actions, privileged=None) -> PolicyEvaluation``: log-probabilities,
+  entropy, values, mean and std of the current policy for stored actions;
+* ``value(obs, history, privileged=None) -> Tensor``: V (B,), e.g. to bootstrap the last step.
 
-``history`` is ignored by :class:`ActorCritic` (it may be ``None``).
+``privileged`` maps rollout-extra names to (B, ...) tensors of training-only quantities
+(e_t, base velocity, ...); the two policies here ignore it, as :class:`ActorCritic` ignores
+``history`` (it may be ``None``). Policies of the baselines live in
+:mod:`slr_warp.algorithms.methods`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
 import torch
@@ -25,6 +30,9 @@ from torch import Tensor, nn
 from torch.distributions import Normal
 
 from slr_warp.algorithms.config import NetworkConfig
+
+Privileged = Mapping[str, Tensor] | None
+"""Training-only inputs by rollout-extra name, each (B, ...); ``None`` when there are none."""
 
 _ACTIVATIONS: dict[str, type[nn.Module]] = {
     "elu": nn.ELU,
@@ -82,7 +90,9 @@ class _GaussianActorCritic(nn.Module):
         self.actor: nn.Module
         self.critic: nn.Module
 
-    def _inputs(self, obs: Tensor, history: Tensor | None) -> tuple[Tensor, Tensor]:
+    def _inputs(
+        self, obs: Tensor, history: Tensor | None, privileged: Privileged = None
+    ) -> tuple[Tensor, Tensor]:
         """Return (actor input, critic input)."""
         raise NotImplementedError
 
@@ -91,9 +101,11 @@ class _GaussianActorCritic(nn.Module):
         std = self.log_std.exp().expand_as(mean)
         return Normal(mean, std, validate_args=False)
 
-    def act(self, obs: Tensor, history: Tensor | None = None) -> PolicyStep:
+    def act(
+        self, obs: Tensor, history: Tensor | None = None, privileged: Privileged = None
+    ) -> PolicyStep:
         """Sample actions for a rollout step. obs (B, O), history (B, H, O)."""
-        actor_input, critic_input = self._inputs(obs, history)
+        actor_input, critic_input = self._inputs(obs, history, privileged)
         dist = self._distribution(actor_input)
         actions = dist.sample()
         value = self.critic(critic_input).squeeze(-1)
@@ -104,18 +116,26 @@ class _GaussianActorCritic(nn.Module):
         actor_input, _ = self._inputs(obs, history)
         return self.actor(actor_input)
 
-    def evaluate(self, obs: Tensor, history: Tensor | None, actions: Tensor) -> PolicyEvaluation:
+    def evaluate(
+        self,
+        obs: Tensor,
+        history: Tensor | None,
+        actions: Tensor,
+        privileged: Privileged = None,
+    ) -> PolicyEvaluation:
         """Log-probability of stored ``actions`` (B, A) under the current policy, etc."""
-        actor_input, critic_input = self._inputs(obs, history)
+        actor_input, critic_input = self._inputs(obs, history, privileged)
         dist = self._distribution(actor_input)
         value = self.critic(critic_input).squeeze(-1)
         return PolicyEvaluation(
             dist.log_prob(actions).sum(-1), dist.entropy().sum(-1), value, dist.mean, dist.stddev
         )
 
-    def value(self, obs: Tensor, history: Tensor | None = None) -> Tensor:
+    def value(
+        self, obs: Tensor, history: Tensor | None = None, privileged: Privileged = None
+    ) -> Tensor:
         """State value V (B,)."""
-        _, critic_input = self._inputs(obs, history)
+        _, critic_input = self._inputs(obs, history, privileged)
         return self.critic(critic_input).squeeze(-1)
 
     @property
@@ -134,7 +154,9 @@ class ActorCritic(_GaussianActorCritic):
         self.actor = mlp(obs_dim, network.actor_hidden_dims, action_dim, network.activation)
         self.critic = mlp(obs_dim, network.critic_hidden_dims, 1, network.activation)
 
-    def _inputs(self, obs: Tensor, history: Tensor | None) -> tuple[Tensor, Tensor]:
+    def _inputs(
+        self, obs: Tensor, history: Tensor | None, privileged: Privileged = None
+    ) -> tuple[Tensor, Tensor]:
         return obs, obs
 
 
@@ -175,6 +197,8 @@ class SLRActorCritic(_GaussianActorCritic):
         """z~_{t+1} = mu([z_t, a_t]): latent (B, Z), actions (B, A) -> (B, Z)."""
         return self.transition(torch.cat((latent, actions), dim=-1))
 
-    def _inputs(self, obs: Tensor, history: Tensor | None) -> tuple[Tensor, Tensor]:
+    def _inputs(
+        self, obs: Tensor, history: Tensor | None, privileged: Privileged = None
+    ) -> tuple[Tensor, Tensor]:
         latent = self.encode(history)
         return torch.cat((obs, latent.detach()), dim=-1), torch.cat((obs, latent), dim=-1)

@@ -12,7 +12,14 @@ plug in as *extensions* instead of subclassing PPO. An extension is any object w
   to log (logged as ``"<extension name>/<key>"``, averaged over the minibatches);
 * ``state_dict() -> dict`` and ``load_state_dict(state: dict) -> None``;
 * optionally ``parameters() -> Iterable[nn.Parameter]`` for networks the extension owns
-  (they join the one optimiser; parameters already in the policy are not added twice).
+  (they join the one optimiser; parameters already in the policy are not added twice);
+* optionally ``param_group() -> dict | None`` with ``"params"``, ``"lr"`` and
+  ``"max_grad_norm"``: those parameters (even if they live in the policy) get an Adam group
+  of their own with a fixed learning rate and their own gradient clipping, like a separate
+  estimator optimiser. Only the first group (the policy's) follows the adaptive schedule.
+
+Rollout extras (``Batch.extras``: privileged e_t, base velocity, ...) reach the policy's
+``evaluate`` as its ``privileged`` argument; what a policy does with them is its own business.
 """
 
 from __future__ import annotations
@@ -96,7 +103,7 @@ class PPO:
         self.extensions: dict[str, Extension] = dict(extensions or {})
         self.learning_rate = self.cfg.learning_rate
         self.optimizer = torch.optim.Adam(
-            self._parameters(), lr=self.learning_rate, eps=self.cfg.adam_eps
+            self._parameter_groups(), lr=self.learning_rate, eps=self.cfg.adam_eps
         )
 
     def _parameters(self) -> list[nn.Parameter]:
@@ -110,20 +117,47 @@ class PPO:
                     seen.add(id(p))
         return params
 
+    def _parameter_groups(self) -> list[dict[str, Any]]:
+        """PPO's group first (adaptive lr, ``cfg.max_grad_norm``), then the extensions' own."""
+        own: list[dict[str, Any]] = []
+        claimed: set[int] = set()
+        for ext in self.extensions.values():
+            group = ext.param_group() if hasattr(ext, "param_group") else None
+            if not group:
+                continue
+            params = [p for p in group["params"] if id(p) not in claimed]
+            claimed.update(id(p) for p in params)
+            own.append({
+                "params": params,
+                "lr": float(group["lr"]),
+                "max_grad_norm": float(group.get("max_grad_norm", self.cfg.max_grad_norm)),
+                "adaptive": False,
+            })
+        main = [p for p in self._parameters() if id(p) not in claimed]
+        shared = {"max_grad_norm": self.cfg.max_grad_norm, "adaptive": True}
+        return [{"params": main, **shared}, *own]
+
     def _set_learning_rate(self, learning_rate: float) -> None:
         self.learning_rate = learning_rate
         for group in self.optimizer.param_groups:
-            group["lr"] = learning_rate
+            if group.get("adaptive", True):
+                group["lr"] = learning_rate
 
     @torch.no_grad()
-    def compute_returns(self, storage: RolloutStorage, obs: Tensor, history: Tensor | None) -> None:
-        """Bootstrap with V(o_T, o^H_T) of the state after the last step and run GAE."""
-        last_values = self.policy.value(obs, history)
+    def compute_returns(
+        self,
+        storage: RolloutStorage,
+        obs: Tensor,
+        history: Tensor | None,
+        privileged: Mapping[str, Tensor] | None = None,
+    ) -> None:
+        """Bootstrap with V(o_T, o^H_T[, e_T]) of the state after the last step and run GAE."""
+        last_values = self.policy.value(obs, history, privileged)
         storage.compute_returns(last_values, self.cfg.gamma, self.cfg.lam)
 
     def _ppo_loss(self, batch: Batch) -> tuple[Tensor, dict[str, Tensor]]:
         cfg = self.cfg
-        ev = self.policy.evaluate(batch.obs, batch.history, batch.actions)
+        ev = self.policy.evaluate(batch.obs, batch.history, batch.actions, batch.extras)
         with torch.no_grad():
             kl = gaussian_kl(batch.old_mean, batch.old_std, ev.mean, ev.std).mean()
         if cfg.schedule == "adaptive":
@@ -179,7 +213,6 @@ class PPO:
             adv_mean, adv_std = storage.advantages.mean(), storage.advantages.std()
         sums: dict[str, Tensor | float] = {}
         count = 0
-        params = [p for group in self.optimizer.param_groups for p in group["params"]]
         for batch in storage.minibatches(cfg.num_mini_batches, cfg.num_learning_epochs, generator):
             if cfg.advantage_normalization == "batch":
                 batch = dataclasses.replace(
@@ -197,7 +230,10 @@ class PPO:
                 logs.update({f"{name}/{key}": value for key, value in ext_logs.items()})
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
-            nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
+            for group in self.optimizer.param_groups:
+                nn.utils.clip_grad_norm_(
+                    group["params"], group.get("max_grad_norm", cfg.max_grad_norm)
+                )
             self.optimizer.step()
             for key, value in logs.items():
                 value = value.detach() if isinstance(value, Tensor) else value

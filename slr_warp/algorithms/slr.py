@@ -86,18 +86,23 @@ def sample_negative_indices(
 class SLRLoss:
     """Triplet-loss extension for :class:`~slr_warp.algorithms.ppo.PPO`.
 
-    The policy must provide ``encode(history) -> (B, Z)`` and
-    ``predict_next_latent(latent, actions) -> (B, Z)``
-    (:class:`~slr_warp.algorithms.networks.SLRActorCritic`); the batch must carry
-    ``history`` and ``next_history``. The networks live in the policy, so this object owns
-    no parameters and its state is only its configuration.
+    ``model`` (default: the policy passed to :meth:`loss`) must provide
+    ``encode(history) -> (B, Z)`` and ``predict_next_latent(latent, actions) -> (B, Z)``
+    (:class:`~slr_warp.algorithms.networks.SLRActorCritic`, or the SLR block of a combined
+    method, :class:`~slr_warp.algorithms.methods.self_learned.SelfLearnedLatent`); the batch
+    must carry ``history`` and ``next_history``. The networks live in the policy, so this
+    object owns no parameters and its state is only its configuration.
     """
 
     def __init__(
-        self, cfg: SLRConfig | None = None, generator: torch.Generator | None = None
+        self,
+        cfg: SLRConfig | None = None,
+        generator: torch.Generator | None = None,
+        model: nn.Module | None = None,
     ) -> None:
         self.cfg = cfg or SLRConfig()
         self.generator = generator
+        self.model = model
         self._triplet = _TRIPLET_LOSSES[self.cfg.variant]
 
     def loss(self, batch: Batch, policy: nn.Module) -> tuple[Tensor, dict[str, Tensor]]:
@@ -105,9 +110,10 @@ class SLRLoss:
         if batch.history is None or batch.next_history is None:
             raise ValueError("the SLR loss needs history and next_history in the rollout storage")
         cfg = self.cfg
-        latent = policy.encode(batch.history)
-        prediction = policy.predict_next_latent(latent, batch.actions)
-        next_latent = policy.encode(batch.next_history)
+        model = self.model if self.model is not None else policy
+        latent = model.encode(batch.history)
+        prediction = model.predict_next_latent(latent, batch.actions)
+        next_latent = model.encode(batch.next_history)
         negative_index = sample_negative_indices(
             next_latent.shape[0], next_latent.device, self.generator
         )

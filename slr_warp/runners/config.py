@@ -9,11 +9,31 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any
 
-from slr_warp.algorithms.config import AlgorithmConfig, ppo_baseline, slr_paper, slr_released
+from slr_warp.algorithms.config import (
+    AlgorithmConfig,
+    explicit_baseline,
+    him_baseline,
+    implicit_baseline,
+    ppo_baseline,
+    slr_paper,
+    slr_released,
+    slr_with_explicit,
+    slr_with_implicit,
+)
 from slr_warp.envs.config import EnvConfig, go2_env
 
-ALGORITHMS = {"slr": slr_paper, "slr-released": slr_released, "ppo": ppo_baseline}
-"""Method names accepted by ``--algo`` and the functions building their configs."""
+ALGORITHMS = {
+    "slr": slr_paper,
+    "slr-released": slr_released,
+    "ppo": ppo_baseline,
+    "implicit": implicit_baseline,
+    "explicit": explicit_baseline,
+    "slr_explicit": slr_with_explicit,
+    "slr_implicit": slr_with_implicit,
+    "him": him_baseline,
+}
+"""Method names accepted by ``--algo`` and the functions building their configs
+(``ppo`` is also the paper's "SLR w/o latent")."""
 
 
 @dataclass

@@ -8,7 +8,7 @@ from pathlib import Path
 import torch
 from rich.console import Console
 
-from slr_warp.algorithms.factory import build_algorithm, build_storage
+from slr_warp.algorithms.factory import build_algorithm_and_spec, build_storage
 from slr_warp.envs.reward_config import REWARD_TERMS
 from slr_warp.runners import checkpoint as ckpt
 from slr_warp.runners.config import TrainConfig, to_json
@@ -25,9 +25,12 @@ class OnPolicyRunner:
         self.device = torch.device(env.device)
         self.console = console or Console()
         a = cfg.algorithm
-        self.uses_history = a.method == "slr"
-        self.alg = build_algorithm(a, env.num_obs, env.num_actions, env.history_length, self.device)
-        self.storage = build_storage(a, env.num_envs, env.num_obs, env.num_actions, env.history_length, self.device)
+        self.alg, self.spec = build_algorithm_and_spec(a, env.num_obs, env.num_actions, env.history_length, self.device)
+        self.spec.check_env(env)
+        self.uses_history = self.spec.uses_history
+        self.storage = build_storage(
+            a, env.num_envs, env.num_obs, env.num_actions, env.history_length, self.device, spec=self.spec
+        )
         self.stats = EpisodeStats(env.num_envs, REWARD_TERMS, self.device)
         self.iteration = 0
         self._writer = None
@@ -47,18 +50,24 @@ class OnPolicyRunner:
 
     # ------------------------------------------------------------------ loop
     def collect(self) -> None:
-        """Fill the rollout storage with ``num_steps_per_env`` steps of every env."""
-        env, policy, storage = self.env, self.alg.policy, self.storage
+        """Fill the rollout storage with ``num_steps_per_env`` steps of every env.
+
+        The method's extras (privileged e_t, base velocity, ...) are read for the state the
+        policy acts in, given to the policy's training path and stored with the step.
+        """
+        env, policy, storage, spec = self.env, self.alg.policy, self.storage, self.spec
         history_in = lambda: env.history_t if self.uses_history else None  # noqa: E731
         with torch.inference_mode():
             for _ in range(storage.num_steps):
-                obs, hist = env.obs_t, history_in()
-                step = policy.act(obs, hist)
-                storage.add_policy_step(obs, hist, step.actions, step.log_prob, step.value, step.mean, step.std)
+                obs, hist, extras = env.obs_t, history_in(), spec.read_extras(env)
+                step = policy.act(obs, hist, extras)
+                storage.add_policy_step(
+                    obs, hist, step.actions, step.log_prob, step.value, step.mean, step.std, extras=extras
+                )
                 _, reward, done, info = env.step(step.actions)
                 storage.add_env_step(reward, done, info["time_out"], info["history"] if self.uses_history else None)
                 self.stats.update(reward, done, env.episode_reward_means_t, env.episode_reset_count_t)
-            self.alg.compute_returns(storage, env.obs_t, history_in())
+            self.alg.compute_returns(storage, env.obs_t, history_in(), spec.read_extras(env))
 
     def learn(self, num_iterations: int) -> list[dict[str, float]]:
         """Run ``num_iterations`` more iterations; returns each iteration's logged scalars."""
@@ -129,6 +138,8 @@ class OnPolicyRunner:
             "config": to_json(self.cfg),
             "algorithm": self.alg.state_dict(),
             "env": self.env.state_dict(),
+            # derived env quantities the env's state_dict does not carry (e_t, base velocity, ...)
+            "extras": {k: v.clone() for k, v in self.spec.read_extras(self.env).items()},
             "rng": {"torch": torch.get_rng_state()},
         }
         if self.device.type == "cuda":
@@ -141,6 +152,10 @@ class OnPolicyRunner:
         ckpt.check_compatible(state, self.cfg)
         self.alg.load_state_dict(state["algorithm"])
         self.env.load_state_dict(state["env"])
+        current = self.spec.read_extras(self.env)
+        for name, value in state.get("extras", {}).items():
+            if name in current:  # env views: the next step overwrites them anyway
+                current[name].copy_(value)
         torch.set_rng_state(state["rng"]["torch"].cpu())
         if "cuda" in state["rng"] and self.device.type == "cuda":
             torch.cuda.set_rng_state(state["rng"]["cuda"].cpu(), self.device)
