@@ -18,19 +18,31 @@ def test_privileged_kernel_matches_numpy():
     ys = np.arange(4) * 0.5
     grid = (0.1 * xs[None, :] + 0.2 * ys[:, None]).astype(np.float32)
     feet = np.array([[[0.3, 0.4, 0.5], [1.0, 1.2, 0.4], [1.9, 0.1, 0.3], [0.7, 0.7, 1.0]]], np.float32)
-    contact = np.array([[1, 0, 1, 0]], np.int32)
-    foot_height = wp.zeros((1, 4), dtype=float)
-    out = wp.zeros((1, 10), dtype=float)
-    wp.launch(
-        priv_k.privileged_kernel, dim=1,
-        inputs=[wp.array(grid), 0.0, 0.0, 2.0, wp.array(feet, dtype=wp.vec3), 0.02, wp.array(contact, dtype=wp.int32),
-                wp.array([-1.0], dtype=float), 0.8, wp.array([0.25], dtype=float)],
-        outputs=[foot_height, out],
-    )
+    contact = wp.array(np.array([[1, 0, 1, 0]], np.int32), dtype=wp.int32)
     ground = 0.1 * feet[0, :, 0] + 0.2 * feet[0, :, 1]
     expected_h = feet[0, :, 2] - 0.02 - ground
-    np.testing.assert_allclose(foot_height.numpy()[0], expected_h, atol=1e-6)
-    np.testing.assert_allclose(out.numpy()[0], [0.8, 0.25, *expected_h, 1, 0, 1, 0], atol=1e-6)
+
+    def run(done, only_done):
+        foot_height = wp.zeros((1, 4), dtype=float)
+        out = wp.full((1, 10), -5.0, dtype=float)
+        wp.launch(
+            priv_k.privileged_kernel, dim=1,
+            inputs=[wp.array(grid), 0.0, 0.0, 2.0, wp.array(feet, dtype=wp.vec3), 0.02, contact,
+                    wp.array([-1.0], dtype=float), 0.8, wp.array([0.25], dtype=float),
+                    wp.array([done], dtype=wp.int32), only_done],
+            outputs=[contact, foot_height, out],
+        )
+        return foot_height.numpy()[0], out.numpy()[0]
+
+    heights, e = run(done=0, only_done=0)
+    np.testing.assert_allclose(heights, expected_h, atol=1e-6)
+    np.testing.assert_allclose(e, [0.8, 0.25, *expected_h, 1, 0, 1, 0], atol=1e-6)
+    # refresh after a reset: untouched unless reset, and then no contacts
+    _, e = run(done=0, only_done=1)
+    assert np.all(e == -5.0)
+    _, e = run(done=1, only_done=1)
+    np.testing.assert_allclose(e, [0.8, 0.25, *expected_h, 0, 0, 0, 0], atol=1e-6)
+    np.testing.assert_array_equal(contact.numpy(), 0)
 
 
 def test_foot_contact_kernel():
@@ -63,3 +75,19 @@ def test_standing_robot_has_four_feet_on_the_ground():
     env.step(torch.zeros(2, 12))
     assert torch.all(e[:, 6:] == 0)
     assert torch.all(e[:, 2:6] > 0.4)
+
+
+def test_privileged_of_a_reset_world_describes_its_new_episode():
+    cfg = dataclasses.replace(go2_eval_env(go2_env(num_envs=2)), use_cuda_graph=False)
+    env = Go2Env(cfg, "cpu")
+    env.reset()
+    for _ in range(60):
+        env.step(torch.zeros(2, 12))
+    assert torch.all(env.privileged_t[:, 6:] == 1)
+    env.reset(torch.tensor([True, False]))
+    e = env.privileged_t
+    # world 0 respawned at 0.42 m: feet about 0.1 m up, no contact; world 1 untouched
+    assert torch.all(e[0, 6:] == 0) and torch.all(e[0, 2:6] > 0.05)
+    assert torch.all(e[1, 6:] == 1)
+    fk_feet = env.foot_pos_w.numpy()[0, :, 2]
+    assert np.all(fk_feet > 0.07)

@@ -45,6 +45,17 @@ def carried_arrays(env) -> dict[str, wp.array]:
         "shape_material_mu": env.model.shape_material_mu,
         "geom_solref": env.solver.mjw_model.geom_solref,
     }
+    # derived from the state, but kept so that a restored env reads exactly as it did
+    arrays.update({
+        "body_q": env.state_0.body_q, "body_qd": env.state_0.body_qd, "base_pos": env.base_pos,
+        "base_quat": env.base_quat, "base_lin_vel_b": env.base_lin_vel_b, "base_ang_vel_b": env.base_ang_vel_b,
+        "projected_gravity": env.projected_gravity, "base_height": env.base_height, "end_base_pos": env.end_base_pos,
+        "joint_pos": env.joint_pos, "foot_pos_w": env.foot_pos_w, "foot_pos_b": env.foot_pos_b,
+        "foot_vel_b": env.foot_vel_b, "foot_contact": env.foot_contact, "foot_height": env.foot_height,
+        "privileged": env.privileged,
+    })
+    if env.height_scan is not None:
+        arrays["height_scan"] = env.height_scan.heights
     if env.terrain is not None:
         c = env.terrain.curriculum
         arrays.update({"terrain_levels": c.levels, "terrain_rng": c.rng_state, "terrain_mean_level": c.mean_level})

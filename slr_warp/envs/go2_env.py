@@ -276,24 +276,28 @@ class Go2Env:
             outputs=[self.base_height],
         )
 
-    def _privileged(self) -> None:
-        """e_t: friction, restitution, foot heights and contacts (and the height scan if enabled)."""
-        data = self.solver.mjw_data
-        self.foot_contact.zero_()
-        wp.launch(
-            priv_k.foot_contact_kernel,
-            dim=data.naconmax,
-            inputs=[data.nacon, data.contact.geom, data.contact.worldid, data.contact.dist, self.foot_of_geom],
-            outputs=[self.foot_contact],
-        )
+    def _privileged(self, only_reset: bool = False) -> None:
+        """e_t: friction, restitution, foot heights and contacts (and the height scan if enabled).
+
+        With ``only_reset`` just the worlds flagged in ``done`` are refreshed (after their reset).
+        """
+        if not only_reset:
+            data = self.solver.mjw_data
+            self.foot_contact.zero_()
+            wp.launch(
+                priv_k.foot_contact_kernel,
+                dim=data.naconmax,
+                inputs=[data.nacon, data.contact.geom, data.contact.worldid, data.contact.dist, self.foot_of_geom],
+                outputs=[self.foot_contact],
+            )
         wp.launch(
             priv_k.privileged_kernel,
             dim=self.num_envs,
             inputs=[
                 *self.height_grid.kernel_args(), self.foot_pos_w, go2.FOOT_RADIUS, self.foot_contact,
-                self.randomizer.friction, go2.FOOT_FRICTION, self.randomizer.restitution,
+                self.randomizer.friction, go2.FOOT_FRICTION, self.randomizer.restitution, self.done, int(only_reset),
             ],
-            outputs=[self.foot_height, self.privileged],
+            outputs=[self.foot_contact, self.foot_height, self.privileged],
         )
         if self.height_scan is not None:
             self.height_scan.update(self.state_0.body_q)
@@ -349,6 +353,20 @@ class Go2Env:
             self.joint_targets_prev,
         )
         self.solver.reset(self.state_0, world_mask=self.world_mask, flags=0)
+
+    def _refresh_reset_worlds(self) -> None:
+        """Forward kinematics of the worlds just reset, then their joint, foot and privileged state.
+
+        The solver updates bodies only when it steps; without this, a reset world's first
+        observation of e_t (and joint velocity history) would describe the previous episode.
+        """
+        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0,
+                       mask=self.world_mask[: self.num_envs])
+        self._base_state()
+        self._kinematics()
+        self._privileged(only_reset=True)
+        if self.height_scan is not None:
+            self.height_scan.update(self.state_0.body_q)
 
     def _observe(self, only_reset: bool = False) -> None:
         """Base state, commands, o_t and the history, for the (possibly reset) current state.
@@ -423,6 +441,7 @@ class Go2Env:
         self._rewards()
         self._reset_done(shift_actions=True, curriculum=True)
         self.randomizer.perturb(self.episode_step, self.state_0.joint_qd, self.step_counter)
+        self._refresh_reset_worlds()
         self._observe()
 
     def _warm_up(self) -> None:
@@ -488,6 +507,7 @@ class Go2Env:
                     raise ValueError(f"mask must have shape {tuple(self.done_t.shape)}, got {tuple(m.shape)}")
                 self.done_t.copy_(m)
             self._reset_done(shift_actions=False, curriculum=False)
+            self._refresh_reset_worlds()
             self._observe(only_reset=True)
             self.done.zero_()
         return self.obs_t, self.history_t

@@ -138,8 +138,6 @@ class OnPolicyRunner:
             "config": to_json(self.cfg),
             "algorithm": self.alg.state_dict(),
             "env": self.env.state_dict(),
-            # derived env quantities the env's state_dict does not carry (e_t, base velocity, ...)
-            "extras": {k: v.clone() for k, v in self.spec.read_extras(self.env).items()},
             "rng": {"torch": torch.get_rng_state()},
         }
         if self.device.type == "cuda":
@@ -152,10 +150,6 @@ class OnPolicyRunner:
         ckpt.check_compatible(state, self.cfg)
         self.alg.load_state_dict(state["algorithm"])
         self.env.load_state_dict(state["env"])
-        current = self.spec.read_extras(self.env)
-        for name, value in state.get("extras", {}).items():
-            if name in current:  # env views: the next step overwrites them anyway
-                current[name].copy_(value)
         torch.set_rng_state(state["rng"]["torch"].cpu())
         if "cuda" in state["rng"] and self.device.type == "cuda":
             torch.cuda.set_rng_state(state["rng"]["cuda"].cpu(), self.device)

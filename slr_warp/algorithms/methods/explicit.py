@@ -46,8 +46,6 @@ class ExplicitEstimator(LatentBlock):
         self.targets = target_sizes(cfg, privileged)
         self.feature_dim = sum(self.targets.values())
         self.extra_fields = {name: (size,) for name, size in self.targets.items()}
-        if ex.PRIVILEGED in self.targets:
-            self.extra_fields[ex.PRIVILEGED_VALID] = ()
         self.estimator = mlp(history_length * obs_dim, cfg.hidden_dims, self.feature_dim, activation)
 
     def estimate(self, history: Tensor) -> Tensor:

@@ -10,10 +10,9 @@ Values are read when the policy acts, so they describe the state s_t the action 
   (``env.base_lin_vel_t``, true value, no noise);
 * ``"height_scan"`` (P,): terrain height minus base height at the scan points [m]
   (``env.height_scan_t``, only when the env is built with ``height_scan=True``);
-* ``"privileged_valid"`` (): 1 when e_t and the height scan describe s_t. The env computes
-  them after the physics and before resets, so on the first step of an episode
-  (``episode_step == 0``) they still describe the previous episode's last state; losses
-  that regress them mask those samples. The base velocity is always current.
+* ``"privileged_valid"`` (): optional per-sample weight of the losses that regress e_t (all
+  ones when absent). ``Go2Env`` refreshes e_t and the height scan of worlds right after
+  their reset, so its samples need no mask; an env that cannot may store this field.
 """
 
 from __future__ import annotations
@@ -40,15 +39,10 @@ def _height_scan(env) -> Tensor:
     return scan
 
 
-def _privileged_valid(env) -> Tensor:
-    return (env.episode_step_t > 0).to(torch.float32)
-
-
 _READERS: dict[str, Callable[[object], Tensor]] = {
     PRIVILEGED: lambda env: env.privileged_t,
     BASE_LIN_VEL: lambda env: env.base_lin_vel_t,
     HEIGHT_SCAN: _height_scan,
-    PRIVILEGED_VALID: _privileged_valid,
 }
 
 

@@ -44,7 +44,7 @@ class PrivilegedLatent(LatentBlock):
         super().__init__()
         self.feature_dim = cfg.latent_dim
         self.privileged_dim = privileged.privileged_dim
-        self.extra_fields = {ex.PRIVILEGED: (privileged.privileged_dim,), ex.PRIVILEGED_VALID: ()}
+        self.extra_fields = {ex.PRIVILEGED: (privileged.privileged_dim,)}
         latent = cfg.latent_dim
         self.teacher = mlp(privileged.privileged_dim, cfg.teacher_hidden_dims, latent, activation)
         self.student = mlp(history_length * obs_dim, cfg.student_hidden_dims, latent, activation)
