@@ -97,3 +97,14 @@ def test_cli_resume_with_other_flags_is_refused(tmp_path, capsys):
     code = train_main(["--device", "cpu", "--num-envs", "3", "--max-iterations", "2", "--resume", str(run / "model_1.pt")])
     assert code == 2
     assert "another configuration" in capsys.readouterr().err
+
+
+def test_keys_added_since_a_checkpoint_count_as_defaults():
+    cfg = small_config("slr")
+    saved = to_dict(cfg)
+    del saved["env"]["height_scan"]  # a config written before the key existed
+    state = {"config": json.dumps(saved)}
+    ckpt.check_compatible(state, cfg)  # the requested value is the default: compatible
+    cfg.env.height_scan = True
+    with pytest.raises(ckpt.CheckpointError, match="height_scan"):
+        ckpt.check_compatible(state, cfg)

@@ -10,7 +10,7 @@ from typing import Any
 
 import torch
 
-from slr_warp.runners.config import config_differences, to_dict
+from slr_warp.runners.config import config_differences, to_dict, train_config
 
 
 class CheckpointError(ValueError):
@@ -62,8 +62,9 @@ def check_compatible(checkpoint: dict[str, Any], cfg) -> None:
     if "config" not in checkpoint:
         raise CheckpointError("checkpoint has no saved config: it was not written by slr-warp's trainer")
     saved = json.loads(checkpoint["config"])
+    defaults = to_dict(train_config(cfg.algo))
     diffs = [
-        d for d in config_differences(saved, to_dict(cfg)) if not d.startswith(RESUMABLE_CHANGES)
+        d for d in config_differences(saved, to_dict(cfg), defaults=defaults) if not d.startswith(RESUMABLE_CHANGES)
     ]
     if diffs:
         listed = "\n  ".join(diffs[:20])

@@ -102,14 +102,24 @@ def from_dict(data: dict) -> TrainConfig:
     return _build(TrainConfig, data)
 
 
-def config_differences(a: dict, b: dict, prefix: str = "") -> list[str]:
-    """Dotted keys whose values differ between two config dicts."""
+MISSING = "<missing>"
+
+
+def config_differences(a: dict, b: dict, prefix: str = "", defaults: dict | None = None) -> list[str]:
+    """Dotted keys whose values differ between two config dicts.
+
+    With ``defaults`` (a dict of the same shape), a key absent from ``a`` (a config saved before
+    the key existed) counts as equal when ``b`` holds the default value.
+    """
     out = []
     for key in sorted(set(a) | set(b)):
         name = f"{prefix}{key}"
-        va, vb = a.get(key, "<missing>"), b.get(key, "<missing>")
+        va, vb = a.get(key, MISSING), b.get(key, MISSING)
+        default = defaults.get(key, MISSING) if isinstance(defaults, dict) else MISSING
         if isinstance(va, dict) and isinstance(vb, dict):
-            out += config_differences(va, vb, name + ".")
+            out += config_differences(va, vb, name + ".", default if isinstance(default, dict) else None)
+        elif va == MISSING and default != MISSING and vb == default:
+            continue
         elif va != vb:
             out.append(f"{name}: {va!r} != {vb!r}")
     return out
