@@ -102,6 +102,8 @@ class PPO:
         self.cfg = cfg or PPOConfig()
         self.extensions: dict[str, Extension] = dict(extensions or {})
         self.learning_rate = self.cfg.learning_rate
+        # Set by a data-parallel runner: averages gradients and the KL over processes.
+        self.distributed = None
         self.optimizer = torch.optim.Adam(
             self._parameter_groups(), lr=self.learning_rate, eps=self.cfg.adam_eps
         )
@@ -160,6 +162,8 @@ class PPO:
         ev = self.policy.evaluate(batch.obs, batch.history, batch.actions, batch.extras)
         with torch.no_grad():
             kl = gaussian_kl(batch.old_mean, batch.old_std, ev.mean, ev.std).mean()
+            if self.distributed is not None:
+                self.distributed.mean_(kl)  # every rank adapts its lr identically
         if cfg.schedule == "adaptive":
             self._set_learning_rate(
                 adaptive_learning_rate(
@@ -230,6 +234,10 @@ class PPO:
                 logs.update({f"{name}/{key}": value for key, value in ext_logs.items()})
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            if self.distributed is not None:
+                self.distributed.average_gradients(
+                    [p for group in self.optimizer.param_groups for p in group["params"]]
+                )
             for group in self.optimizer.param_groups:
                 nn.utils.clip_grad_norm_(
                     group["params"], group.get("max_grad_norm", cfg.max_grad_norm)

@@ -43,8 +43,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     from slr_warp.envs.factory import TerrainSpecError, make_env
+    from slr_warp.runners import distributed as dist_mod
     from slr_warp.runners.checkpoint import CheckpointError
     from slr_warp.runners.on_policy_runner import OnPolicyRunner
+
+    distributed, device = dist_mod.from_environment(device)
+    rank = distributed.rank if distributed is not None else 0
 
     cfg = train_config(args.algo, num_envs=args.num_envs, seed=args.seed, terrain=args.terrain)
     if args.max_iterations is not None:
@@ -57,13 +61,13 @@ def main(argv: list[str] | None = None) -> int:
         log_dir = Path(args.log_dir or f"runs/{args.algo}_{time.strftime('%Y%m%d_%H%M%S')}")
     import torch
 
-    torch.manual_seed(cfg.seed)
+    torch.manual_seed(cfg.seed + rank)  # parameters come from rank 0; actions differ per rank
     try:
-        env = make_env(cfg, device)
+        env = make_env(cfg, device, seed_offset=rank)
     except TerrainSpecError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    runner = OnPolicyRunner(env, cfg, log_dir)
+    runner = OnPolicyRunner(env, cfg, log_dir, distributed=distributed)
     if args.resume:
         try:
             runner.load(args.resume)
@@ -74,11 +78,17 @@ def main(argv: list[str] | None = None) -> int:
     if remaining <= 0:
         print(f"nothing to do: the checkpoint is at iteration {runner.iteration} >= --max-iterations")
         return 0
-    runner.console.print(
-        f"training {cfg.algo} on {env.num_envs} envs ({device}), terrain {cfg.terrain}, "
-        f"iterations {runner.iteration}..{cfg.runner.max_iterations}, logs in {log_dir}"
-    )
-    runner.learn(remaining)
+    if runner.is_main:
+        ranks = f" x {distributed.world_size} processes" if distributed is not None else ""
+        runner.console.print(
+            f"training {cfg.algo} on {env.num_envs} envs{ranks} ({device}), terrain {cfg.terrain}, "
+            f"iterations {runner.iteration}..{cfg.runner.max_iterations}, logs in {log_dir}"
+        )
+    try:
+        runner.learn(remaining)
+    finally:
+        if distributed is not None:
+            distributed.close()
     return 0
 
 

@@ -18,8 +18,11 @@ from slr_warp.runners.episode_stats import EpisodeStats
 class OnPolicyRunner:
     """Trains ``cfg.algorithm`` on ``env`` and writes TensorBoard logs and checkpoints to ``log_dir``."""
 
-    def __init__(self, env, cfg: TrainConfig, log_dir: str | Path, console: Console | None = None):
+    def __init__(self, env, cfg: TrainConfig, log_dir: str | Path, console: Console | None = None,
+                 distributed=None):
         self.env = env
+        self.distributed = distributed
+        self.is_main = distributed is None or distributed.is_main
         self.cfg = cfg
         self.log_dir = Path(log_dir)
         self.device = torch.device(env.device)
@@ -31,6 +34,9 @@ class OnPolicyRunner:
         self.storage = build_storage(
             a, env.num_envs, env.num_obs, env.num_actions, env.history_length, self.device, spec=self.spec
         )
+        if distributed is not None:
+            distributed.broadcast_module(self.alg.policy)  # identical start on every rank
+            self.alg.distributed = distributed
         self.stats = EpisodeStats(env.num_envs, REWARD_TERMS, self.device)
         self.iteration = 0
         self._writer = None
@@ -71,8 +77,9 @@ class OnPolicyRunner:
 
     def learn(self, num_iterations: int) -> list[dict[str, float]]:
         """Run ``num_iterations`` more iterations; returns each iteration's logged scalars."""
-        self.log_dir.mkdir(parents=True, exist_ok=True)
-        ckpt.write_text_atomic(self.log_dir / "config.json", to_json(self.cfg))
+        if self.is_main:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            ckpt.write_text_atomic(self.log_dir / "config.json", to_json(self.cfg))
         history = []
         start = time.perf_counter()
         first = self.iteration
@@ -81,9 +88,11 @@ class OnPolicyRunner:
         try:
             self._loop(num_iterations, history, start, first, last, steps_per_iteration)
         except KeyboardInterrupt:
-            self.console.print(f"interrupted at iteration {self.iteration}: writing a checkpoint")
-            self.save(self.log_dir / f"model_{self.iteration}.pt")
-        self.writer.flush()
+            if self.is_main:
+                self.console.print(f"interrupted at iteration {self.iteration}: writing a checkpoint")
+                self.save(self.log_dir / f"model_{self.iteration}.pt")
+        if self.is_main:
+            self.writer.flush()
         return history
 
     def _loop(self, num_iterations: int, history: list, start: float, first: int, last: int,
@@ -104,13 +113,17 @@ class OnPolicyRunner:
             scalars["perf/collection_time"] = t1 - t0
             scalars["perf/learning_time"] = t2 - t1
             scalars["perf/env_steps_per_s"] = steps_per_iteration / (t2 - t0)
+            if self.distributed is not None:
+                scalars["perf/total_env_steps_per_s"] = scalars["perf/env_steps_per_s"] * self.distributed.world_size
             scalars["train/diverged_worlds"] = float(self.env.diverged_count_t[0])
             level = self.env.mean_terrain_level()
             if level is not None:
                 scalars["terrain/mean_level"] = level
+            history.append(scalars)
+            if not self.is_main:
+                continue
             for key, value in scalars.items():
                 self.writer.add_scalar(key, value, self.iteration)
-            history.append(scalars)
             self._print(scalars, first, last, time.perf_counter() - start)
             if self.iteration % self.cfg.runner.save_interval == 0 or self.iteration == last:
                 self.save(self.log_dir / f"model_{self.iteration}.pt")
@@ -149,7 +162,8 @@ class OnPolicyRunner:
         state = ckpt.read(Path(path), map_location=self.device)
         ckpt.check_compatible(state, self.cfg)
         self.alg.load_state_dict(state["algorithm"])
-        self.env.load_state_dict(state["env"])
+        if self.is_main:  # the checkpoint holds rank 0's envs; other ranks keep their own
+            self.env.load_state_dict(state["env"])
         torch.set_rng_state(state["rng"]["torch"].cpu())
         if "cuda" in state["rng"] and self.device.type == "cuda":
             torch.cuda.set_rng_state(state["rng"]["cuda"].cpu(), self.device)
