@@ -73,6 +73,7 @@ def command_kernel(
 def set_commands_kernel(
     new_commands: wp.array2d[float],
     mask: wp.array[wp.int32],
+    episode_step: wp.array[wp.int32],
     lin_scale: float,
     yaw_scale: float,
     # outputs
@@ -83,17 +84,23 @@ def set_commands_kernel(
     """Set the commands of masked envs and patch them into o_t and the newest history row.
 
     ``new_commands`` (N, 3) [m/s, m/s, rad/s]; o_t holds the commands at columns 6..8, scaled by
-    (lin_scale, lin_scale, yaw_scale). Launch dim N.
+    (lin_scale, lin_scale, yaw_scale). An env at episode step 0 (just reset: every history row is
+    its first observation) gets the command in every row, as if it had been reset with it.
+    Launch dim N.
     """
     env = wp.tid()
     if mask[env] == 0:
         return
     c = wp.vec3(new_commands[env, 0], new_commands[env, 1], new_commands[env, 2])
     commands[env] = c
-    last = history.shape[1] - 1
+    rows = history.shape[1]
+    first = rows - 1
+    if episode_step[env] == 0:
+        first = 0
     for k in range(3):
         scale = lin_scale
         if k == 2:
             scale = yaw_scale
         obs[env, 6 + k] = c[k] * scale
-        history[env, last, 6 + k] = c[k] * scale
+        for t in range(first, rows):
+            history[env, t, 6 + k] = c[k] * scale

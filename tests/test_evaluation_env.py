@@ -23,10 +23,11 @@ def env():
 def test_scripted_config_keeps_commands(env):
     env.reset()
     command = torch.tensor([[0.7, -0.3, 0.5], [-1.5, 0.1, -2.0]])
-    set_commands(env, command, just_reset=True)
+    set_commands(env, command)
     np.testing.assert_allclose(env.obs_t[:, 6:9], command * torch.tensor([2.0, 2.0, 0.25]), atol=1e-6)
     for row in range(env.history_length):  # right after a reset every row holds the first observation
         np.testing.assert_allclose(env.history_t[:, row], env.obs_t)
+    env.step(torch.zeros(2, 12))
     older = env.history_t[:, :-1, 6:9].clone()
     set_commands(env, 0.5 * command)  # mid-episode: only the newest row changes
     np.testing.assert_allclose(env.history_t[:, :-1, 6:9], older)

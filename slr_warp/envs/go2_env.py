@@ -413,7 +413,8 @@ class Go2Env:
     def set_commands(self, commands: torch.Tensor, mask: torch.Tensor | None = None) -> None:
         """Set (vx, vy, yaw rate) of the envs in ``mask`` (all when None) now, between steps.
 
-        The observation and the newest history row see the new command at once. With
+        The observation and the newest history row (every row for an env just reset) see the new
+        command at once. With
         ``commands.resample_time_s <= 0`` and heading mode off, commands stay as set (also across
         resets): the way to script evaluations.
         """
@@ -426,7 +427,7 @@ class Go2Env:
             wp.launch(
                 cmd_k.set_commands_kernel,
                 dim=n,
-                inputs=[wp.from_torch(cmd), wp.from_torch(m), o.lin_vel_cmd_scale, o.yaw_cmd_scale],
+                inputs=[wp.from_torch(cmd), wp.from_torch(m), self.episode_step, o.lin_vel_cmd_scale, o.yaw_cmd_scale],
                 outputs=[self.commands, self.obs, self.history],
             )
 

@@ -104,7 +104,7 @@ def record_usd(policy_path: str | Path, out_path: str | Path, script: Sequence[C
         for k, segment in enumerate(script):
             command = torch.tensor([segment.vx, segment.vy, segment.yaw_rate], device=env.obs_t.device)
             command = command.expand(num_envs, 3).clone()
-            set_commands(env, command, just_reset=k == 0)
+            set_commands(env, command)
             for _ in range(duration_steps(segment.duration_s, cfg.policy_dt)):
                 _, _, done, info = env.step(actor.act(env.obs_t, env.history_t))
                 frame += 1
@@ -113,7 +113,7 @@ def record_usd(policy_path: str | Path, out_path: str | Path, script: Sequence[C
                 viewer.end_frame()
                 if bool(done.any()):
                     falls += info["terminated"].long()
-                    set_commands(env, command, done.bool(), just_reset=True)
+                    set_commands(env, command, done.bool())
     viewer.close()
     return {
         "usd": str(out_path), "frames": frame + 1, "fps": fps, "duration_s": frame * cfg.policy_dt,

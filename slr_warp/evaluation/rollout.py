@@ -66,34 +66,18 @@ def straight_walk_config(cfg: EnvConfig, speed: float) -> EnvConfig:
     return dataclasses.replace(cfg, commands=commands)
 
 
-def set_commands(env, commands: Tensor, mask: Tensor | None = None, *, just_reset: bool = False) -> None:
-    """Give envs new commands (vx [m/s], vy [m/s], yaw rate [rad/s]) effective from the next step.
+def set_commands(env, commands: Tensor, mask: Tensor | None = None) -> None:
+    """Give envs new commands (vx [m/s], vy [m/s], yaw rate [rad/s]), seen by the next action.
 
-    Writes ``env.commands_t`` and also the command block of the current observation and of the
-    newest history row, which the env computed at the end of the last step with the old
-    command, so that the policy sees the new command right away. With ``just_reset`` (the envs
-    were reset since the last step, so every history row holds the reset observation) every
-    history row gets the new command, as if the env had been reset with it.
+    ``Go2Env.set_commands`` also patches the current observation and history (every history row
+    of an env that was just reset, as if it had been reset with the new command).
 
     Args:
         env: a ``Go2Env`` built with :func:`scripted_commands_config`.
         commands: (N, 3) float on the env's device.
         mask: (N,) bool: only these envs change; all when None.
     """
-    o = env.cfg.observations
-    scale = torch.tensor([o.lin_vel_cmd_scale, o.lin_vel_cmd_scale, o.yaw_cmd_scale], device=commands.device)
-    commands = commands.to(env.commands_t.device, env.commands_t.dtype)
-    scaled = torch.clamp(commands * scale, -o.clip, o.clip)
-    rows = slice(None) if just_reset else slice(-1, None)
-    if mask is None:
-        env.commands_t.copy_(commands)
-        env.obs_t[:, 6:9] = scaled
-        env.history_t[:, rows, 6:9] = scaled.unsqueeze(1)
-        return
-    mask = mask.to(env.commands_t.device).bool()
-    env.commands_t[mask] = commands[mask]
-    env.obs_t[mask, 6:9] = scaled[mask]
-    env.history_t[mask, rows, 6:9] = scaled[mask].unsqueeze(1)
+    env.set_commands(commands, mask)
 
 
 def yaw_of_quat(quat_xyzw: Tensor) -> Tensor:

@@ -86,7 +86,7 @@ def track_velocity(env, actor: LoadedActor, commands: Tensor, hold_steps: int,
     with torch.inference_mode():
         for k, window in enumerate(commands):
             command = window.to(device)
-            set_commands(env, command, just_reset=k == 0)
+            set_commands(env, command)
             alive = torch.ones(n, dtype=torch.bool, device=device)
             for step in range(hold_steps):
                 _, _, done, info = env.step(actor.act(env.obs_t, env.history_t))
@@ -98,7 +98,7 @@ def track_velocity(env, actor: LoadedActor, commands: Tensor, hold_steps: int,
                 accumulator.update(command, velocity, valid)
                 if bool(ended.any()):
                     falls += info["terminated"].long()
-                    set_commands(env, command, ended, just_reset=True)
+                    set_commands(env, command, ended)
     return accumulator.result(), falls
 
 
