@@ -215,3 +215,15 @@ def test_end_base_pos_keeps_the_position_before_a_reset():
     # the respawned base is at the spawn height; the end-of-episode one had sagged to standing
     assert torch.all(env.base_pos_t[:, 2] > env.end_base_pos_t[:, 2] + 0.05)
     assert torch.all((env.end_base_pos_t - last).norm(dim=1) < 0.05)
+
+
+def test_solver_usage_reports_buffer_fill(env):
+    env.reset()
+    for _ in range(30):
+        env.step(torch.zeros(N, 12))
+    usage = env.solver_usage()
+    # four feet on the ground in every world: 4 N contacts of naconmax, 4 x 4 pyramidal rows per world
+    d = env.solver.mjw_data
+    assert usage["contacts"] == pytest.approx(float(d.nacon.numpy()[0]) / d.naconmax)
+    assert 4 * N / d.naconmax <= usage["contacts"] < 1.0
+    assert 0.0 < usage["constraints"] < 1.0

@@ -532,6 +532,19 @@ class Go2Env:
             return None
         return self.terrain.mean_level()
 
+    def solver_usage(self) -> dict[str, float]:
+        """Fill of MuJoCo-Warp's preallocated buffers after the last step (host sync).
+
+        ``contacts``: contacts of all worlds / ``naconmax``; ``constraints``: the fullest world's
+        constraint rows / ``njmax``. At 1.0 the buffer overflowed and contacts were dropped:
+        raise ``SolverConfig.nconmax`` / ``njmax``.
+        """
+        d = self.solver.mjw_data
+        return {
+            "contacts": float(d.nacon.numpy()[0]) / d.naconmax,
+            "constraints": float(d.nefc.numpy().max()) / d.njmax,
+        }
+
     def diverged_worlds(self) -> int:
         """Number of world resets caused by non-finite or exploding state so far (host sync)."""
         return int(self.diverged_count.numpy()[0])

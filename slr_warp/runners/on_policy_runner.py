@@ -116,6 +116,13 @@ class OnPolicyRunner:
             if self.distributed is not None:
                 scalars["perf/total_env_steps_per_s"] = scalars["perf/env_steps_per_s"] * self.distributed.world_size
             scalars["train/diverged_worlds"] = float(self.env.diverged_count_t[0])
+            usage = self.env.solver_usage()
+            scalars["perf/contact_buffer_use"] = usage["contacts"]
+            scalars["perf/constraint_buffer_use"] = usage["constraints"]
+            if max(usage.values()) >= 1.0 and self.is_main:
+                self.console.print(
+                    "[yellow]MuJoCo-Warp buffers are full (contacts dropped): raise env.solver.nconmax/njmax[/yellow]"
+                )
             level = self.env.mean_terrain_level()
             if level is not None:
                 scalars["terrain/mean_level"] = level
