@@ -44,6 +44,8 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
     env = make_env(cfg, device)
     out = {"num_envs": num_envs, "terrain": terrain, "algo": algo}
     zeros = torch.zeros(num_envs, env.num_actions, device=env.obs_t.device)
+    for _ in range(50):  # let the robots land, so that every timing sees the same contact load
+        env.step(zeros)
 
     # physics only: the solver substeps (and nothing else), captured
     with wp.ScopedDevice(env.device):
@@ -56,7 +58,6 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
         with wp.ScopedCapture(device=env.device) as cap:
             physics()
         out["physics_steps_per_s"] = _rate(lambda: wp.capture_launch(cap.graph), steps, num_envs, device)
-    env.reset()
     graph = env.graph
     out["env_steps_per_s_graph"] = _rate(lambda: env.step(zeros), steps, num_envs, device)
     env.graph = None
