@@ -1,0 +1,149 @@
+"""``slr-compare``: train several methods for several seeds with one budget and compare them.
+
+    slr-compare --algos slr ppo him --seeds 1 2 3 --iterations 1500 --num-envs 4096 --device cuda
+
+Every (method, seed) trains in the same env, rewards, terrain and PPO for the same number of
+iterations into ``OUT/<method>_s<seed>/``; then each method's final checkpoints are evaluated for
+velocity tracking (LVTE/AVTE on flat ground, ``slr-eval velocity``'s protocol) and one table
+(final mean reward, terrain level, LVTE/AVTE, as mean +- std over seeds) is written as Markdown and
+JSON, with the training-curve plot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from slr_warp.runners.config import ALGORITHMS
+
+    p = argparse.ArgumentParser(prog="slr-compare", description=__doc__.split("\n\n")[0], allow_abbrev=False)
+    p.add_argument("--algos", nargs="+", default=["slr", "ppo"], choices=sorted(ALGORITHMS))
+    p.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3])
+    p.add_argument("--iterations", type=int, default=1500, help="training iterations per run")
+    p.add_argument("--num-envs", type=int, default=4096)
+    p.add_argument("--device", default="cuda")
+    p.add_argument("--terrain", default="rough")
+    p.add_argument("--out", default="runs/compare", help="folder for the runs and the report")
+    p.add_argument("--final-window", type=float, default=0.1,
+                   help="fraction of the last iterations averaged for the final reward / level")
+    p.add_argument("--eval-envs", type=int, default=256, help="envs of the velocity evaluation")
+    p.add_argument("--eval-ranges", nargs="+", type=float, default=[1.0, 2.0])
+    p.add_argument("--eval-seeds", nargs="+", type=int, default=[1])
+    p.add_argument("--hold-s", type=float, default=5.0, help="seconds each evaluation command is held")
+    p.add_argument("--settle-s", type=float, default=2.0)
+    p.add_argument("--commands-per-env", type=int, default=4)
+    p.add_argument("--steps-per-env", type=int, default=None, help="rollout length (default: paper's 24)")
+    return p
+
+
+def final_value(history: list[dict[str, float]], key: str, window: float) -> float | None:
+    """Mean of ``key`` over the last ``window`` fraction of the iterations that logged it."""
+    values = [h[key] for h in history if key in h and h[key] == h[key]]
+    if not values:
+        return None
+    count = max(1, int(round(len(values) * window)))
+    return float(np.mean(values[-count:]))
+
+
+def mean_std(values: list[float | None]) -> tuple[float | None, float | None]:
+    present = [v for v in values if v is not None]
+    if not present:
+        return None, None
+    return float(np.mean(present)), float(np.std(present))
+
+
+def train_one(algo: str, seed: int, args, device: str, run_dir: Path) -> tuple[Path, list[dict[str, float]]]:
+    """Train one (method, seed) run; returns its last checkpoint and the logged scalars."""
+    import torch
+
+    from slr_warp.envs.factory import make_env
+    from slr_warp.runners.config import train_config
+    from slr_warp.runners.on_policy_runner import OnPolicyRunner
+
+    cfg = train_config(algo, num_envs=args.num_envs, seed=seed, terrain=args.terrain)
+    cfg.runner.max_iterations = args.iterations
+    cfg.runner.save_interval = args.iterations
+    if args.steps_per_env is not None:
+        cfg.algorithm.ppo.num_steps_per_env = args.steps_per_env
+    torch.manual_seed(seed)
+    runner = OnPolicyRunner(make_env(cfg, device), cfg, run_dir)
+    history = runner.learn(args.iterations)
+    return run_dir / f"model_{runner.iteration}.pt", history
+
+
+def compare(args) -> dict[str, Any]:
+    from slr_warp.envs.device import resolve_device
+    from slr_warp.evaluation.curves import plot_curves, read_run
+    from slr_warp.evaluation.velocity import VelocityProtocol, evaluate_velocity
+
+    device = resolve_device(args.device)
+    out = Path(args.out)
+    protocol = VelocityProtocol(num_envs=args.eval_envs, ranges=tuple(args.eval_ranges), seeds=tuple(args.eval_seeds),
+                                commands_per_env=args.commands_per_env, hold_s=args.hold_s, settle_s=args.settle_s)
+    report: dict[str, Any] = {"iterations": args.iterations, "num_envs": args.num_envs, "terrain": args.terrain,
+                              "seeds": args.seeds, "methods": {}}
+    curves = []
+    for algo in args.algos:
+        checkpoints, rewards, levels = [], [], []
+        for seed in args.seeds:
+            run_dir = out / f"{algo}_s{seed}"
+            checkpoint, history = train_one(algo, seed, args, device, run_dir)
+            checkpoints.append(checkpoint)
+            rewards.append(final_value(history, "episode/reward", args.final_window))
+            levels.append(final_value(history, "terrain/mean_level", args.final_window))
+            curves.append(read_run(run_dir, label=algo))
+        velocity = evaluate_velocity(checkpoints, protocol, device=device, label=algo)
+        entry: dict[str, Any] = {"checkpoints": [str(c) for c in checkpoints]}
+        entry["reward_mean"], entry["reward_std"] = mean_std(rewards)
+        entry["terrain_level_mean"], entry["terrain_level_std"] = mean_std(levels)
+        for name, metrics in velocity["results"].items():
+            for key in ("lvte", "avte"):
+                entry[f"{key} {name}_mean"] = metrics[f"{key}_mean"]
+                entry[f"{key} {name}_std"] = metrics[f"{key}_std"]
+        entry["velocity"] = velocity
+        report["methods"][algo] = entry
+    report["curves"] = plot_curves(curves, out / "curves.png")
+    return report
+
+
+def report_table(report: dict[str, Any]) -> str:
+    from slr_warp.evaluation.metrics import markdown_table
+
+    rows = {algo: {k: v for k, v in entry.items() if k not in ("checkpoints", "velocity")}
+            for algo, entry in report["methods"].items()}
+    title = (f"{report['iterations']} iterations x {report['num_envs']} envs on {report['terrain']}, "
+             f"seeds {report['seeds']} (mean ± std over seeds)")
+    return f"{title}\n\n{markdown_table(rows, labels='method')}\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.iterations < 1 or args.num_envs < 1 or not args.seeds:
+        print("error: --iterations and --num-envs must be >= 1 and --seeds non-empty", file=sys.stderr)
+        return 2
+    from slr_warp.envs.device import DeviceError
+    from slr_warp.envs.factory import TerrainSpecError
+
+    try:
+        report = compare(args)
+    except (DeviceError, TerrainSpecError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "comparison.json").write_text(json.dumps(report, indent=2, default=str))
+    table = report_table(report)
+    (out / "comparison.md").write_text(table)
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,39 @@
+"""The comparison command: two methods x two seeds, one table, one plot."""
+
+import json
+
+import pytest
+
+from slr_warp.cli.compare import final_value, main, mean_std
+
+
+def test_final_value_and_spread_by_hand():
+    history = [{"episode/reward": v} for v in (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0)] + [{}]
+    assert final_value(history, "episode/reward", 0.2) == pytest.approx(9.5)  # mean of 9 and 10
+    assert final_value(history, "terrain/mean_level", 0.2) is None
+    assert mean_std([1.0, 3.0, None]) == (2.0, 1.0)
+
+
+def test_compare_two_methods_two_seeds(tmp_path):
+    out = tmp_path / "cmp"
+    code = main(["--algos", "slr", "ppo", "--seeds", "1", "2", "--iterations", "1", "--num-envs", "2",
+                 "--device", "cpu", "--terrain", "plane", "--out", str(out), "--steps-per-env", "8",
+                 "--eval-envs", "2", "--eval-ranges", "1.0", "--hold-s", "0.2", "--settle-s", "0.1",
+                 "--commands-per-env", "1"])
+    assert code == 0
+    report = json.loads((out / "comparison.json").read_text())
+    assert set(report["methods"]) == {"slr", "ppo"}
+    for algo, entry in report["methods"].items():
+        assert len(entry["checkpoints"]) == 2
+        assert entry["lvte [-1, 1]_mean"] >= 0 and entry["avte [-1, 1]_mean"] >= 0
+    for algo in ("slr", "ppo"):
+        for seed in (1, 2):
+            assert (out / f"{algo}_s{seed}" / "model_1.pt").is_file()
+    table = (out / "comparison.md").read_text()
+    assert "| slr |" in table and "| ppo |" in table
+    assert (out / "curves.png").stat().st_size > 1000
+
+
+def test_compare_rejects_unknown_methods():
+    with pytest.raises(SystemExit):
+        main(["--algos", "dreamer"])
