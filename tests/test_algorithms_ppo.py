@@ -5,18 +5,12 @@ import math
 import pytest
 import torch
 
-from slr_warp.algorithms.config import AlgorithmConfig, NetworkConfig, PPOConfig, SLRConfig
+from slr_warp.algorithms.config import AlgorithmConfig, PPOConfig, SLRConfig
 from slr_warp.algorithms.factory import build_algorithm, build_storage
 from slr_warp.algorithms.ppo import PPO, adaptive_learning_rate, gaussian_kl
 from slr_warp.algorithms.storage import RolloutStorage
+from tiny_configs import SMALL
 
-SMALL = NetworkConfig(
-    actor_hidden_dims=(16,),
-    critic_hidden_dims=(16,),
-    encoder_hidden_dims=(16,),
-    transition_hidden_dims=(16,),
-    latent_dim=4,
-)
 OBS, ACT, HIST, ENVS, STEPS = 5, 2, 3, 8, 4
 
 

@@ -4,7 +4,7 @@ import pytest
 import torch
 from torch import nn
 
-from slr_warp.algorithms.config import NetworkConfig, SLRConfig
+from slr_warp.algorithms.config import SLRConfig
 from slr_warp.algorithms.networks import SLRActorCritic
 from slr_warp.algorithms.slr import (
     SLRLoss,
@@ -14,14 +14,8 @@ from slr_warp.algorithms.slr import (
     triplet_loss_released,
 )
 from slr_warp.algorithms.storage import Batch
+from tiny_configs import SMALL
 
-SMALL = NetworkConfig(
-    actor_hidden_dims=(16,),
-    critic_hidden_dims=(16,),
-    encoder_hidden_dims=(16,),
-    transition_hidden_dims=(16,),
-    latent_dim=4,
-)
 
 # Hand-picked 2-D latents. Sample 0: d_pos = ||(0,0)-(1,0)||^2 = 1, d_neg = ||(0,0)-(0,2)||^2 = 4.
 # Sample 1: d_pos = ||(1,1)-(1,2)||^2 = 1, d_neg = ||(1,1)-(1,1.5)||^2 = 0.25.

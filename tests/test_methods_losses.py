@@ -10,20 +10,13 @@ from slr_warp.algorithms.config import (
     ExplicitConfig,
     HIMConfig,
     ImplicitConfig,
-    NetworkConfig,
     PPOConfig,
 )
 from slr_warp.algorithms.factory import build_algorithm_and_spec, build_storage
 from slr_warp.algorithms.methods import sinkhorn_knopp, swapped_prediction_loss
 from slr_warp.algorithms.storage import Batch
+from tiny_configs import SMALL
 
-SMALL = NetworkConfig(
-    actor_hidden_dims=(16,),
-    critic_hidden_dims=(16,),
-    encoder_hidden_dims=(16,),
-    transition_hidden_dims=(16,),
-    latent_dim=4,
-)
 O, A, H, ENVS, STEPS = 45, 12, 10, 6, 4
 
 

@@ -9,20 +9,13 @@ from slr_warp.algorithms.config import (
     AlgorithmConfig,
     HIMConfig,
     ImplicitConfig,
-    NetworkConfig,
     PPOConfig,
 )
 from slr_warp.algorithms.factory import build_algorithm_and_spec
 from slr_warp.algorithms.methods import LatentActorCritic
 from slr_warp.algorithms.storage import Batch
+from tiny_configs import SMALL
 
-SMALL = NetworkConfig(
-    actor_hidden_dims=(16,),
-    critic_hidden_dims=(16,),
-    encoder_hidden_dims=(16,),
-    transition_hidden_dims=(16,),
-    latent_dim=4,
-)
 O, A, H, B = 45, 12, 10, 6
 COMPOSITE = ("implicit", "explicit", "slr_explicit", "slr_implicit", "him")
 # deployed latent size: slr 4, implicit 8, explicit 3 + 10, him 3 + 16

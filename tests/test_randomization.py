@@ -1,7 +1,6 @@
 """Domain randomisation: ranges and coverage, reset-only resampling, seeds, dynamics, configs."""
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
