@@ -164,6 +164,14 @@ class _FakeEnv:
     def reset(self):
         self.t = 0
 
+    def set_commands(self, commands, mask=None):
+        """Like Go2Env.set_commands: the command and its scaled copy in o_t change at once."""
+        mask = torch.ones(self.num_envs, dtype=torch.bool) if mask is None else mask.bool()
+        o = self.cfg.observations
+        scale = torch.tensor([o.lin_vel_cmd_scale, o.lin_vel_cmd_scale, o.yaw_cmd_scale])
+        self.commands_t[mask] = commands[mask]
+        self.obs_t[mask, 6:9] = commands[mask] * scale
+
     def step(self, actions):
         self.seen.append(self.obs_t[:, 6:9].clone())  # the command the policy saw
         v = self.commands_t + self.bias
