@@ -15,6 +15,7 @@ import torch
 import warp as wp
 
 import newton
+from mujoco_warp import OverflowType
 from slr_warp.envs import env_state
 from slr_warp.envs.config import EnvConfig, validate
 from slr_warp.envs.device import resolve_device, share_stream_with_torch
@@ -84,6 +85,10 @@ class Go2Env:
                 integrator=s.integrator,
                 cone=s.cone,
             )
+            # Hitting the solver's iteration limits is normal while robots fall; keep the printed
+            # warnings to buffer overflows (which drop contacts; see solver_usage()).
+            opt = self.solver.mjw_model.opt
+            opt.warn_overflow = int(opt.warn_overflow) & ~int(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS)
             self.state_0 = self.model.state()
             self.state_1 = self.model.state()
             self.control = self.model.control()
