@@ -14,35 +14,6 @@ PRIVILEGED_DIM = 10
 
 
 @wp.kernel
-def foot_contact_kernel(
-    contact_count: wp.array[int],
-    contact_geom: wp.array[wp.vec2i],
-    contact_world: wp.array[int],
-    contact_dist: wp.array[float],
-    foot_of_geom: wp.array[wp.int32],
-    # outputs
-    foot_contact: wp.array2d[wp.int32],
-):
-    """Flag feet with a touching contact; launch dim naconmax.
-
-    ``foot_of_geom`` (ngeom) is the foot index (0..3) of a MuJoCo geom, -1 for other geoms.
-    ``foot_contact`` (N, 4) must be zeroed before the launch.
-    """
-    c = wp.tid()
-    if c >= contact_count[0] or contact_dist[c] > 0.0:
-        return
-    g = contact_geom[c]
-    w = contact_world[c]
-    if w < 0 or w >= foot_contact.shape[0]:
-        return
-    for side in range(2):
-        if g[side] >= 0:
-            f = foot_of_geom[g[side]]
-            if f >= 0:
-                foot_contact[w, f] = 1
-
-
-@wp.kernel
 def privileged_kernel(
     heights: wp.array2d[wp.float32],
     origin_x: float,

@@ -1,7 +1,6 @@
 """Episode bookkeeping: terminations, time-outs, diverged worlds and masked resets.
 
-A world ends its episode when the trunk touches the terrain (a MuJoCo-Warp contact involving one
-of the flagged trunk geoms), when the base tilts past a limit, or when its time runs out. A world
+A world ends its episode when the trunk touches the terrain (flagged by ``contacts.py``), when the base tilts past a limit, or when its time runs out. A world
 whose state is not finite, or moves implausibly fast, is *diverged*: it is reset like any other
 and counted in ``diverged_count``, so a long run survives a numerical blow-up.
 """
@@ -9,38 +8,6 @@ and counted in ``diverged_count``, so a long run survives a numerical blow-up.
 from __future__ import annotations
 
 import warp as wp
-
-
-@wp.kernel
-def trunk_contact_kernel(
-    contact_count: wp.array[int],
-    contact_geom: wp.array[wp.vec2i],
-    contact_world: wp.array[int],
-    contact_dist: wp.array[float],
-    trunk_geom: wp.array[wp.int32],
-    # outputs
-    trunk_contact: wp.array[wp.int32],
-):
-    """Flag worlds with a penetrating contact on a trunk geom; launch dim naconmax.
-
-    ``trunk_geom`` (ngeom) is 1 for MuJoCo geom ids of the trunk. ``trunk_contact`` must be zeroed
-    before the launch.
-    """
-    c = wp.tid()
-    if c >= contact_count[0]:
-        return
-    if contact_dist[c] > 0.0:
-        return
-    g = contact_geom[c]
-    hit = int(0)
-    if g[0] >= 0:
-        hit = hit + trunk_geom[g[0]]
-    if g[1] >= 0:
-        hit = hit + trunk_geom[g[1]]
-    if hit > 0:
-        w = contact_world[c]
-        if w >= 0 and w < trunk_contact.shape[0]:
-            trunk_contact[w] = 1
 
 
 @wp.kernel

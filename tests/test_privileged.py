@@ -45,19 +45,6 @@ def test_privileged_kernel_matches_numpy():
     np.testing.assert_array_equal(contact.numpy(), 0)
 
 
-def test_foot_contact_kernel():
-    geoms = np.array([[0, 6], [10, 0], [0, 3], [0, 14]], np.int32)
-    worlds = np.array([0, 1, 1, 0], np.int32)
-    dist = np.array([-0.001, -0.002, -0.01, 0.003], np.float32)
-    foot_of_geom = -np.ones(19, np.int32)
-    foot_of_geom[[6, 10, 14, 18]] = [0, 1, 2, 3]
-    contact = wp.zeros((2, 4), dtype=wp.int32)
-    wp.launch(priv_k.foot_contact_kernel, dim=4,
-              inputs=[wp.array([4], dtype=int), wp.array(geoms, dtype=wp.vec2i), wp.array(worlds, dtype=int),
-                      wp.array(dist), wp.array(foot_of_geom, dtype=wp.int32)], outputs=[contact])
-    np.testing.assert_array_equal(contact.numpy(), [[1, 0, 0, 0], [0, 1, 0, 0]])
-
-
 def test_standing_robot_has_four_feet_on_the_ground():
     cfg = dataclasses.replace(go2_eval_env(go2_env(num_envs=2)), use_cuda_graph=False)
     env = Go2Env(cfg, "cpu")

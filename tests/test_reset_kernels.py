@@ -62,22 +62,6 @@ def test_trunk_contact_can_be_switched_off():
     assert done[0] == 0
 
 
-def test_trunk_contact_kernel_flags_only_trunk_geoms():
-    # geoms 1 and 2 are trunk; contacts: (0,1) pen. world 0; (0,3) world 1; (2,0) world 2 but
-    # separated (dist > 0); (0,2) world 3 beyond the contact count.
-    geoms = np.array([[0, 1], [0, 3], [2, 0], [0, 2]], np.int32)
-    worlds = np.array([0, 1, 2, 3], np.int32)
-    dist = np.array([-0.001, -0.01, 0.002, -0.01], np.float32)
-    flags = wp.zeros(4, dtype=wp.int32)
-    wp.launch(
-        reset_k.trunk_contact_kernel, dim=4,
-        inputs=[wp.array([3], dtype=int), wp.array(geoms, dtype=wp.vec2i), wp.array(worlds, dtype=int),
-                wp.array(dist), wp.array(np.array([0, 1, 1, 0], np.int32), dtype=wp.int32)],
-        outputs=[flags], device="cpu",
-    )
-    np.testing.assert_array_equal(flags.numpy(), [1, 0, 0, 0])
-
-
 def run_reset(done, origin, counter=0, seed=1, factor=(0.5, 1.5)):
     n = len(done)
     joint_q = wp.array(np.full(n * COORD, 9.0, np.float32))

@@ -20,8 +20,9 @@ from slr_warp.envs import env_state
 from slr_warp.envs.config import EnvConfig, validate
 from slr_warp.envs.device import resolve_device, share_stream_with_torch
 from slr_warp.envs.randomization import DomainRandomizer
-from slr_warp.envs.scene import build_scene, foot_geom_map, trunk_geom_mask
+from slr_warp.envs.scene import build_scene, geom_classes
 from slr_warp.kernels import commands as cmd_k
+from slr_warp.kernels import contacts as contact_k
 from slr_warp.kernels import kinematics as kin_k
 from slr_warp.kernels import observations as obs_k
 from slr_warp.kernels import pd_control as pd_k
@@ -99,8 +100,7 @@ class Go2Env:
                 )
             self.randomizer = DomainRandomizer(cfg, self.model, self.solver, self.layout, self.device)
             self._allocate()
-            self.trunk_geom = trunk_geom_mask(self.solver, self.layout, self.device)
-            self.foot_of_geom = foot_geom_map(self.solver, self.layout, self.device)
+            self.geom_class = geom_classes(self.solver, self.layout, self.device)
             self.randomizer.randomize_model()
             self.graph = None
             self._warm_up()
@@ -235,16 +235,20 @@ class Go2Env:
             outputs=[self.base_pos, self.base_quat, self.base_lin_vel_b, self.base_ang_vel_b, self.projected_gravity],
         )
 
+    def _contacts(self) -> None:
+        """Trunk and foot contacts of the step just simulated, in one pass over the contacts."""
+        data = self.solver.mjw_data
+        self.trunk_contact.zero_()
+        self.foot_contact.zero_()
+        wp.launch(
+            contact_k.contact_flags_kernel,
+            dim=data.naconmax,
+            inputs=[data.nacon, data.contact.geom, data.contact.worldid, data.contact.dist, self.geom_class],
+            outputs=[self.trunk_contact, self.foot_contact],
+        )
+
     def _terminations(self) -> None:
         lay, t = self.layout, self.cfg.termination
-        self.trunk_contact.zero_()
-        data = self.solver.mjw_data
-        wp.launch(
-            reset_k.trunk_contact_kernel,
-            dim=data.naconmax,
-            inputs=[data.nacon, data.contact.geom, data.contact.worldid, data.contact.dist, self.trunk_geom],
-            outputs=[self.trunk_contact],
-        )
         wp.launch(
             reset_k.termination_kernel,
             dim=self.num_envs,
@@ -286,15 +290,6 @@ class Go2Env:
 
         With ``only_reset`` just the worlds flagged in ``done`` are refreshed (after their reset).
         """
-        if not only_reset:
-            data = self.solver.mjw_data
-            self.foot_contact.zero_()
-            wp.launch(
-                priv_k.foot_contact_kernel,
-                dim=data.naconmax,
-                inputs=[data.nacon, data.contact.geom, data.contact.worldid, data.contact.dist, self.foot_of_geom],
-                outputs=[self.foot_contact],
-            )
         wp.launch(
             priv_k.privileged_kernel,
             dim=self.num_envs,
@@ -442,6 +437,7 @@ class Go2Env:
         self._base_state()
         self._kinematics()
         wp.copy(self.end_base_pos, self.base_pos)
+        self._contacts()
         self._privileged()
         self._terminations()
         self._rewards()

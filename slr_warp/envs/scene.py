@@ -8,6 +8,7 @@ import numpy as np
 import warp as wp
 
 import newton
+from slr_warp.kernels.contacts import TRUNK_CLASS
 from slr_warp.robots import go2
 
 
@@ -102,21 +103,14 @@ def build_scene(num_envs: int, device: str, terrain=None, spawn_height: float = 
     return model, layout
 
 
-def trunk_geom_mask(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout, device: str) -> wp.array:
-    """int32 mask over MuJoCo geom ids: 1 for the trunk geoms of the robot (world 0 template)."""
+def geom_classes(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout, device: str) -> wp.array:
+    """int32 class per MuJoCo geom id (world 0 template): foot index 0..3, TRUNK_CLASS, or -1."""
     geom_to_shape = solver.mjc_geom_to_newton_shape.numpy()[0]
-    trunk = set(layout.trunk_shapes)
-    mask = np.array([1 if s in trunk else 0 for s in geom_to_shape], dtype=np.int32)
-    if mask.sum() != len(trunk):
-        raise RuntimeError(f"found {mask.sum()} MuJoCo geoms for {len(trunk)} trunk shapes")
-    return wp.array(mask, dtype=wp.int32, device=device)
-
-
-def foot_geom_map(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout, device: str) -> wp.array:
-    """int32 map over MuJoCo geom ids: the foot index 0..3 of foot geoms, -1 for the others."""
-    geom_to_shape = solver.mjc_geom_to_newton_shape.numpy()[0]
-    feet = {shape: i for i, shape in enumerate(layout.foot_shapes)}
-    mapping = np.array([feet.get(int(s), -1) for s in geom_to_shape], dtype=np.int32)
-    if sorted(mapping[mapping >= 0]) != list(range(len(feet))):
+    classes = {shape: i for i, shape in enumerate(layout.foot_shapes)}
+    classes.update({shape: TRUNK_CLASS for shape in layout.trunk_shapes})
+    mapping = np.array([classes.get(int(s), -1) for s in geom_to_shape], dtype=np.int32)
+    if sorted(mapping[(mapping >= 0) & (mapping < TRUNK_CLASS)]) != list(range(len(layout.foot_shapes))):
         raise RuntimeError("could not find one MuJoCo geom per foot shape")
+    if (mapping == TRUNK_CLASS).sum() != len(layout.trunk_shapes):
+        raise RuntimeError(f"found {(mapping == TRUNK_CLASS).sum()} MuJoCo geoms for {len(layout.trunk_shapes)} trunk shapes")
     return wp.array(mapping, dtype=wp.int32, device=device)
