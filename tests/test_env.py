@@ -148,9 +148,11 @@ def test_diverged_world_is_reset_and_counted():
     q = env.state_0.joint_q.numpy().reshape(3, -1)
     q[1, 9] = np.nan
     wp.copy(env.state_0.joint_q, wp.array(q.ravel(), dtype=float))
-    _, _, done, info = env.step(torch.zeros(3, 12))
+    _, reward, done, info = env.step(torch.zeros(3, 12))
     assert done[1] and info["terminated"][1]
     assert env.diverged_worlds() == 1
+    assert torch.isfinite(reward).all() and reward[1] == 0
+    assert torch.isfinite(env.reward_terms_t).all() and torch.isfinite(env.episode_reward_means_t).all()
     for _ in range(5):
         obs, _, done, _ = env.step(torch.zeros(3, 12))
         assert torch.isfinite(obs).all()

@@ -320,7 +320,14 @@ class Go2Env:
             foot_vel_b=self.foot_vel_b,
             dt_policy=self.cfg.policy_dt,
         )
-        self.reward_computer.reset_episode_sums(self.done, self.cfg.episode_length_s)
+        rc = self.reward_computer
+        wp.launch(
+            reset_k.drop_diverged_rewards_kernel,
+            dim=self.num_envs,
+            inputs=[self.diverged],
+            outputs=[rc.reward, rc.term_values, rc.episode_sums],
+        )
+        rc.reset_episode_sums(self.done, self.cfg.episode_length_s)
 
     def _reset_done(self, shift_actions: bool, curriculum: bool) -> None:
         """Re-initialise the worlds flagged in ``done`` and clear their solver buffers.
