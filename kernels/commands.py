@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import warp as wp
 
+from .random_streams import SITE_COMMANDS, stream_seed
+
 
 @wp.func
 def wrap_to_pi(angle: float) -> float:
@@ -54,7 +56,7 @@ def command_kernel(
         return
     cmd = commands[env]
     if resample_interval > 0 and episode_step[env] % resample_interval == 0:
-        rng = wp.rand_init(seed, (step_counter[0] * commands.shape[0] + env) * 4 + 1)
+        rng = wp.rand_init(stream_seed(seed, step_counter[0], SITE_COMMANDS), env)
         vx = wp.randf(rng, lin_vel_x[0], lin_vel_x[1])
         vy = wp.randf(rng, lin_vel_y[0], lin_vel_y[1])
         wz = wp.randf(rng, ang_vel_yaw[0], ang_vel_yaw[1])

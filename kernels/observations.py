@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import warp as wp
 
+from .random_streams import SITE_OBS_NOISE, stream_seed
+
 OBS_DIM = 45
 JOINT_COUNT = 12
 
@@ -103,7 +105,7 @@ def observation_kernel(
         value = last_actions[env, k - 33]
     out = value * obs_scales[k]
     if add_noise != 0:
-        rng = wp.rand_init(seed, (step_counter[0] * obs.shape[0] + env) * OBS_DIM + k)
+        rng = wp.rand_init(stream_seed(seed, step_counter[0], SITE_OBS_NOISE), env * OBS_DIM + k)
         out = out + wp.randf(rng, -obs_noise[k], obs_noise[k])
     obs[env, k] = wp.clamp(out, -obs_clip, obs_clip)
 

@@ -9,19 +9,15 @@ Three groups, each one launch:
 - actuation per env at reset (Kp, Kd and motor-strength factors per joint, delay in substeps);
 - perturbations on intervals (velocity pushes, external trunk forces).
 
-Random draws use ``wp.rand_init(seed, offset)`` with offsets unique per env, draw site and call
-(a counter), so the same seed gives the same draws.
+Random draws come from ``random_streams``: one stream per draw site, call and env, so the same
+seed gives the same draws.
 """
 
 from __future__ import annotations
 
 import warp as wp
 
-# Offsets that keep the random streams of the draw sites apart.
-_MODEL_STREAM = 11
-_ACTUATION_STREAM = 12
-_PUSH_STREAM = 13
-_FORCE_STREAM = 14
+from .random_streams import SITE_ACTUATION, SITE_FORCE, SITE_MODEL, SITE_PUSH, stream_seed
 
 
 @wp.kernel
@@ -65,7 +61,7 @@ def randomize_model_kernel(
     (the privileged quantities); arrays of the model (body_*, shape_mu) are per model entry.
     """
     env = wp.tid()
-    rng = wp.rand_init(seed, ((counter * 4 + _MODEL_STREAM) * body_mass.shape[0] + env) * 8)
+    rng = wp.rand_init(stream_seed(seed, counter, SITE_MODEL), env)
     payload = float(0.0)
     if flags[3] != 0:
         payload = wp.randf(rng, payload_mass[0], payload_mass[1])
@@ -166,7 +162,7 @@ def randomize_actuation_kernel(
     env = wp.tid()
     if done[env] == 0:
         return
-    rng = wp.rand_init(seed, ((step_counter[0] * 4 + _ACTUATION_STREAM) * done.shape[0] + env) * 40)
+    rng = wp.rand_init(stream_seed(seed, step_counter[0], SITE_ACTUATION), env)
     for j in range(kp.shape[1]):
         f_kp = float(1.0)
         f_kd = float(1.0)
@@ -211,15 +207,14 @@ def perturbation_kernel(
     """
     env = wp.tid()
     step = episode_step[env]
-    n = episode_step.shape[0]
     if push_enabled != 0 and step > 0 and step % push_interval == 0:
-        rng = wp.rand_init(seed, ((step_counter[0] * 4 + _PUSH_STREAM) * n + env) * 2)
+        rng = wp.rand_init(stream_seed(seed, step_counter[0], SITE_PUSH), env)
         joint_qd[env * dof_stride + 0] = wp.randf(rng, -push_velocity_xy, push_velocity_xy)
         joint_qd[env * dof_stride + 1] = wp.randf(rng, -push_velocity_xy, push_velocity_xy)
     if force_enabled == 0:
         external_force[env] = wp.vec3(0.0, 0.0, 0.0)
     elif step % force_interval == 0:
-        rng = wp.rand_init(seed, ((step_counter[0] * 4 + _FORCE_STREAM) * n + env) * 3)
+        rng = wp.rand_init(stream_seed(seed, step_counter[0], SITE_FORCE), env)
         external_force[env] = wp.vec3(
             wp.randf(rng, force_range[0], force_range[1]),
             wp.randf(rng, force_range[0], force_range[1]),

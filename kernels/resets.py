@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import warp as wp
 
+from .random_streams import SITE_RESET, stream_seed
+
 
 @wp.kernel
 def termination_kernel(
@@ -104,7 +106,7 @@ def reset_state_kernel(
         world_mask[env] = False
         return
     world_mask[env] = True
-    rng = wp.rand_init(seed, (step_counter[0] * done.shape[0] + env) * 4 + 2)
+    rng = wp.rand_init(stream_seed(seed, step_counter[0], SITE_RESET), env)
     c = env * coord_stride
     d = env * dof_stride
     origin = spawn_origin[env]
