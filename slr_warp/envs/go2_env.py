@@ -376,12 +376,12 @@ class Go2Env:
             self.height_scan.update(self.state_0.body_q)
 
     def _observe(self, only_reset: bool = False) -> None:
-        """Base state, commands, o_t and the history, for the (possibly reset) current state.
+        """Commands, o_t and the history, from the base state that ``_refresh_reset_worlds`` just
+        computed for the (possibly reset) current state.
 
         With ``only_reset`` the worlds not flagged in ``done`` are left exactly as they were.
         """
         lay, c, o = self.layout, self.cfg.commands, self.cfg.observations
-        self._base_state()
         wp.launch(
             cmd_k.command_kernel,
             dim=self.num_envs,
