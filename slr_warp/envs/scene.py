@@ -39,24 +39,21 @@ def _leaf(label: str) -> str:
     return label.rsplit("/", 1)[-1]
 
 
-def build_robot_builder(spawn_height: float = go2.SPAWN_HEIGHT) -> newton.ModelBuilder:
-    """One Go2 (our MJCF) in a builder, at the default pose ``spawn_height`` above the origin."""
+def build_robot_builder(spawn_height: float = go2.SPAWN_HEIGHT) -> tuple[newton.ModelBuilder, RobotLayout]:
+    """One Go2 (our MJCF) in a builder, at the default pose ``spawn_height`` above the origin,
+    and its layout (which checks the joint order the pose relies on)."""
     robot = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(robot)
     # Newton's default contact gap (0.1 m) makes MuJoCo-Warp list every geom within 10 cm of the
     # ground as a contact (~32 per standing robot); 1 cm keeps it to the real ones.
     robot.rigid_gap = CONTACT_GAP
     robot.add_mjcf(str(go2.MJCF_PATH), floating=True)
-    names = [_leaf(label) for label in robot.joint_label]
-    coord = 7
-    for joint_name, value in zip(go2.JOINT_NAMES, go2.DEFAULT_JOINT_POS):
-        if joint_name not in names:
-            raise RuntimeError(f"joint {joint_name} missing from {go2.MJCF_PATH}")
+    layout = robot_layout(robot)
     # The free joint comes first; the 12 hinges follow in tree order.
     robot.joint_q[:3] = [0.0, 0.0, spawn_height]
     robot.joint_q[3:7] = [0.0, 0.0, 0.0, 1.0]
-    robot.joint_q[coord : coord + go2.NUM_JOINTS] = [float(v) for v in go2.DEFAULT_JOINT_POS]
-    return robot
+    robot.joint_q[7 : 7 + go2.NUM_JOINTS] = [float(v) for v in go2.DEFAULT_JOINT_POS]
+    return robot, layout
 
 
 def robot_layout(robot: newton.ModelBuilder) -> RobotLayout:
@@ -89,8 +86,7 @@ def build_scene(num_envs: int, device: str, terrain=None, spawn_height: float = 
     ``terrain`` is None for a ground plane, or an object with ``add_to_builder(builder)`` that adds
     its global shape(s). Returns (model, RobotLayout).
     """
-    robot = build_robot_builder(spawn_height)
-    layout = robot_layout(robot)
+    robot, layout = build_robot_builder(spawn_height)
     scene = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(scene)
     scene.rigid_gap = CONTACT_GAP
