@@ -17,14 +17,15 @@ class CheckpointError(ValueError):
     """A checkpoint cannot be used for this run."""
 
 
-def write_atomic(path: Path, payload: dict[str, Any]) -> None:
-    """``torch.save`` into a temporary file beside ``path``, then rename it over ``path``."""
+def _replace_atomically(path: Path, write) -> None:
+    """Call ``write(tmp_path)`` on a temporary file beside ``path``, then rename it over ``path``
+    (readers see the old file or the new one, never a partial one)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
-        torch.save(payload, tmp)
+        write(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -32,14 +33,14 @@ def write_atomic(path: Path, payload: dict[str, Any]) -> None:
         raise
 
 
+def write_atomic(path: Path, payload: dict[str, Any]) -> None:
+    """``torch.save`` ``payload`` to ``path`` atomically."""
+    _replace_atomically(path, lambda tmp: torch.save(payload, tmp))
+
+
 def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
+    """Write ``text`` to ``path`` atomically."""
+    _replace_atomically(path, lambda tmp: Path(tmp).write_text(text))
 
 
 def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
