@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import warp as wp
 
 from slr_warp.kernels.curriculum import TerrainCurriculum
@@ -86,6 +85,3 @@ def terrain_from_spec(spec: str, seed: int = 1) -> HeightfieldTerrain | None:
     names = ", ".join(["plane", *tcfg.PRESETS])
     raise TerrainSpecError(f"unknown terrain '{spec}': use one of {names}, or a .usda/.usdc file from slr-terrain")
 
-
-def origins_array(origins: np.ndarray, device: str) -> wp.array:
-    return wp.array(np.asarray(origins, dtype=np.float32), dtype=wp.vec3, device=device)
