@@ -67,11 +67,12 @@ def terrain_from_spec(spec: str, seed: int = 1) -> HeightfieldTerrain | None:
     exact terrain."""
     from slr_warp.terrains import config as tcfg
     from slr_warp.terrains.generator import generate_terrain
-    from slr_warp.terrains.usd_io import TerrainFileError, read_terrain_usd
 
     if spec == "plane":
         return None
     if spec.endswith((".usda", ".usdc", ".usd")):
+        from slr_warp.terrains.usd_io import TerrainFileError, read_terrain_usd  # needs usd-core
+
         try:
             terrain = read_terrain_usd(Path(spec))
         except (TerrainFileError, OSError) as exc:

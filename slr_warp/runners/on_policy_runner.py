@@ -26,7 +26,7 @@ class OnPolicyRunner:
         self.cfg = cfg
         self.log_dir = Path(log_dir)
         self.device = torch.device(env.device)
-        self.console = console or Console()
+        self.console = console or Console(soft_wrap=True)  # one line per iteration, also in log files
         a = cfg.algorithm
         self.alg, self.spec = build_algorithm_and_spec(a, env.num_obs, env.num_actions, env.history_length, self.device)
         self.spec.check_env(env)
