@@ -39,7 +39,8 @@ def _rate(fn, steps: int, num_envs: int, device: str) -> float:
     return steps * num_envs / (time.perf_counter() - t0)
 
 
-def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: str, algo: str) -> dict:
+def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: str, algo: str,
+              profile: bool = False) -> dict:
     cfg = train_config(algo, num_envs=num_envs, terrain=terrain)
     env = make_env(cfg, device)
     out = {"num_envs": num_envs, "terrain": terrain, "algo": algo}
@@ -63,6 +64,8 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
     env.graph = None
     out["env_steps_per_s_eager"] = _rate(lambda: env.step(zeros), max(steps // 4, 2), num_envs, device)
     env.graph = graph
+    if profile:
+        out["profile"] = profile_step(env, 10)
     out["env_overhead_vs_physics"] = out["physics_steps_per_s"] / out["env_steps_per_s_graph"] - 1.0
 
     runner = OnPolicyRunner(env, cfg, log_dir="/tmp/slr_bench")
@@ -100,6 +103,52 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
     return out
 
 
+def project_kernel_names() -> set[str]:
+    """Names of the Warp kernels this project defines (the env layer around the physics)."""
+    import importlib
+    import pkgutil
+
+    import slr_warp.kernels as pkg
+
+    names = set()
+    for info in pkgutil.iter_modules(pkg.__path__):
+        module = importlib.import_module(f"{pkg.__name__}.{info.name}")
+        names.update(v.key for v in vars(module).values() if isinstance(v, wp.Kernel))
+    return names
+
+
+def profile_step(env, steps: int) -> dict:
+    """Per-kernel GPU time of ``steps`` eager env steps (CUDA only), split into physics and env layer.
+
+    Returns {"ms_per_step": {"physics": .., "env_layer": .., "other": ..}, "top": [(name, ms/step), ...]}.
+    """
+    if not env.device.startswith("cuda"):
+        return {}
+    graph, env.graph = env.graph, None
+    zeros = torch.zeros(env.num_envs, env.num_actions, device=env.obs_t.device)
+    env.step(zeros)
+    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_KERNEL_BUILTIN | wp.TIMING_MEMCPY | wp.TIMING_MEMSET)
+    for _ in range(steps):
+        env.step(zeros)
+    results = wp.timing_end()
+    env.graph = graph
+    ours = project_kernel_names()
+    totals: dict[str, float] = {}
+    for r in results:
+        totals[r.name] = totals.get(r.name, 0.0) + r.elapsed / steps
+    split = {"physics": 0.0, "env_layer": 0.0, "other": 0.0}
+    for name, ms in totals.items():
+        base = name.removeprefix("forward kernel ").removeprefix("backward kernel ")
+        if any(base == k or base.startswith(k + "_") for k in ours):
+            split["env_layer"] += ms
+        elif name.startswith("forward kernel"):
+            split["physics"] += ms
+        else:
+            split["other"] += ms  # Warp's built-in copies and fills, memsets
+    top = sorted(totals.items(), key=lambda kv: -kv[1])[:25]
+    return {"ms_per_step": split, "top": top}
+
+
 def device_name(device: str) -> str:
     if device.startswith("cuda"):
         return torch.cuda.get_device_name(device)
@@ -115,18 +164,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=200, help="env steps per timing")
     p.add_argument("--iterations", type=int, default=3, help="training iterations timed")
     p.add_argument("--json", default=None, help="write the results here")
+    p.add_argument("--profile", action="store_true", help="also time every GPU kernel of an eager env step")
     args = p.parse_args(argv)
     device = resolve_device(args.device)
     results = {"device": device_name(device), "date": time.strftime("%Y-%m-%d"), "command": " ".join(sys.argv), "runs": []}
     for terrain in args.terrain:
         for n in args.num_envs:
-            r = bench_one(n, device, args.steps, args.iterations, terrain, args.algo)
+            r = bench_one(n, device, args.steps, args.iterations, terrain, args.algo, args.profile)
             results["runs"].append(r)
             print(json.dumps(r), flush=True)
+            if args.json:  # after every size, so that a run cut short keeps what it measured
+                with open(args.json, "w") as f:
+                    json.dump(results, f, indent=2)
     print(format_table(results))
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=2)
     return 0
 
 

@@ -17,3 +17,12 @@ def test_benchmark_on_cpu_writes_json_and_table(tmp_path, capsys):
         assert run[key] > 0, key
     table = capsys.readouterr().out
     assert "| plane | 2 |" in table and "Device: CPU" in table
+
+
+def test_profile_split_knows_the_env_layer_kernels():
+    from slr_warp.bench import project_kernel_names
+
+    names = project_kernel_names()
+    # the PD law (run every substep) and the fused reward kernel belong to the env layer
+    assert {"pd_torque_kernel", "compute_rewards", "observation_kernel"} <= names
+    assert not any(n.startswith("mjw") for n in names)
