@@ -19,6 +19,7 @@ import warp as wp
 
 from slr_warp.envs.device import resolve_device
 from slr_warp.envs.factory import make_env
+from slr_warp.runners.captured_act import CapturedAct
 from slr_warp.runners.config import train_config
 from slr_warp.runners.on_policy_runner import OnPolicyRunner
 
@@ -69,15 +70,25 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
     out["env_overhead_vs_physics"] = out["physics_steps_per_s"] / out["env_steps_per_s_graph"] - 1.0
 
     runner = OnPolicyRunner(env, cfg, log_dir="/tmp/slr_bench")
-    policy = runner.alg.policy
 
-    def rollout_step():
+    def rollout(act):
+        def step():
+            with torch.inference_mode():
+                env.step(act()[0].actions)
+        return step
+
+    out["rollout_steps_per_s"] = _rate(rollout(runner._policy_step), steps, num_envs, device)
+    if device.startswith("cuda"):
         with torch.inference_mode():
-            hist = env.history_t if runner.uses_history else None
-            step = policy.act(env.obs_t, hist)
-            env.step(step.actions)
-
-    out["rollout_steps_per_s"] = _rate(rollout_step, steps, num_envs, device)
+            captured = CapturedAct(runner._policy_step, runner.device)
+            if captured.captured:
+                out["rollout_steps_per_s_captured_policy"] = _rate(rollout(captured), steps, num_envs, device)
+                first = captured()[0].actions.clone()
+                replay, eager = captured()[0], runner._policy_step()[0]
+                out["captured_policy_matches_eager"] = bool(
+                    torch.allclose(replay.mean, eager.mean, atol=1e-5) and torch.allclose(replay.value, eager.value, atol=1e-5)
+                    and not torch.equal(first, replay.actions)  # fresh noise every replay
+                )
     if device.startswith("cuda"):
         torch.cuda.reset_peak_memory_stats(device)
     collect, learn = 0.0, 0.0

@@ -43,6 +43,8 @@ class RunnerConfig:
     max_iterations: int = 6000
     save_interval: int = 100
     experiment: str = "go2_slr"
+    # replay the rollout's policy inference as a CUDA graph (CUDA only; eager where capture fails)
+    capture_policy: bool = False
 
 
 @dataclass

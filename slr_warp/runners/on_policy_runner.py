@@ -11,6 +11,7 @@ from rich.console import Console
 from slr_warp.algorithms.factory import build_algorithm_and_spec, build_storage
 from slr_warp.envs.reward_config import REWARD_TERMS
 from slr_warp.runners import checkpoint as ckpt
+from slr_warp.runners.captured_act import CapturedAct
 from slr_warp.runners.config import TrainConfig, to_json
 from slr_warp.runners.episode_stats import EpisodeStats
 
@@ -40,6 +41,7 @@ class OnPolicyRunner:
         self.stats = EpisodeStats(env.num_envs, REWARD_TERMS, self.device)
         self.iteration = 0
         self._writer = None
+        self._act = None  # the rollout's policy step, captured on first use where enabled
 
     # ------------------------------------------------------------------ logging
     @property
@@ -61,12 +63,14 @@ class OnPolicyRunner:
         The method's extras (privileged e_t, base velocity, ...) are read for the state the
         policy acts in, given to the policy's training path and stored with the step.
         """
-        env, policy, storage, spec = self.env, self.alg.policy, self.storage, self.spec
+        env, storage, spec = self.env, self.storage, self.spec
         history_in = lambda: env.history_t if self.uses_history else None  # noqa: E731
         with torch.inference_mode():
+            if self._act is None:
+                self._act = CapturedAct(self._policy_step, self.device, enabled=self.cfg.runner.capture_policy)
             for _ in range(storage.num_steps):
-                obs, hist, extras = env.obs_t, history_in(), spec.read_extras(env)
-                step = policy.act(obs, hist, extras)
+                obs, hist = env.obs_t, history_in()
+                step, extras = self._act()
                 storage.add_policy_step(
                     obs, hist, step.actions, step.log_prob, step.value, step.mean, step.std, extras=extras
                 )
@@ -74,6 +78,13 @@ class OnPolicyRunner:
                 storage.add_env_step(reward, done, info["time_out"], info["history"] if self.uses_history else None)
                 self.stats.update(reward, done, env.episode_reward_means_t, env.episode_reset_count_t)
             self.alg.compute_returns(storage, env.obs_t, history_in(), spec.read_extras(env))
+
+    def _policy_step(self):
+        """Extras of the current state and the policy's sampled step on the env's live views."""
+        env = self.env
+        extras = self.spec.read_extras(env)
+        step = self.alg.policy.act(env.obs_t, env.history_t if self.uses_history else None, extras)
+        return step, extras
 
     def learn(self, num_iterations: int) -> list[dict[str, float]]:
         """Run ``num_iterations`` more iterations; returns each iteration's logged scalars."""
