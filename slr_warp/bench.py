@@ -192,16 +192,28 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def format_table(results: dict) -> str:
-    head = ("| terrain | envs | physics | env (graph) | env (eager) | env overhead | rollout | train | "
-            "collect s/it | learn s/it |")
-    lines = [f"Device: {results['device']} ({results['date']})", "", head, "|" + "---|" * 10]
+    head = ("| terrain | envs | physics | env (graph) | env (eager) | env overhead | rollout | rollout (graph policy) | "
+            "train | collect s/it | learn s/it | peak GPU GiB |")
+    lines = [f"Device: {results['device']} ({results['date']})", "", head, "|" + "---|" * 12]
     for r in results["runs"]:
+        captured = r.get("rollout_steps_per_s_captured_policy")
+        memory = r.get("peak_gpu_memory_gib")
         lines.append(
             f"| {r['terrain']} | {r['num_envs']} | {r['physics_steps_per_s']:,.0f} | {r['env_steps_per_s_graph']:,.0f} | "
             f"{r['env_steps_per_s_eager']:,.0f} | {100 * r['env_overhead_vs_physics']:.1f}% | "
-            f"{r['rollout_steps_per_s']:,.0f} | {r['train_steps_per_s']:,.0f} | "
-            f"{r['collection_s_per_iteration']:.3f} | {r['learning_s_per_iteration']:.3f} |"
+            f"{r['rollout_steps_per_s']:,.0f} | {f'{captured:,.0f}' if captured else '-'} | {r['train_steps_per_s']:,.0f} | "
+            f"{r['collection_s_per_iteration']:.3f} | {r['learning_s_per_iteration']:.3f} | "
+            f"{f'{memory:.1f}' if memory is not None else '-'} |"
         )
+    for r in results["runs"]:
+        prof = r.get("profile")
+        if prof:
+            ms = prof["ms_per_step"]
+            lines.append(
+                f"\nprofile, {r['terrain']} {r['num_envs']} envs (eager step, ms per env step): physics {ms['physics']:.3f}, "
+                f"env layer {ms['env_layer']:.3f}, copies/fills {ms['other']:.3f}; top kernels:"
+            )
+            lines += [f"  {ms_k:8.3f}  {name}" for name, ms_k in prof["top"][:12]]
     return "\n".join(lines)
 
 

@@ -16,7 +16,10 @@ def test_benchmark_on_cpu_writes_json_and_table(tmp_path, capsys):
                 "train_steps_per_s", "collection_s_per_iteration", "learning_s_per_iteration"):
         assert run[key] > 0, key
     table = capsys.readouterr().out
-    assert "| plane | 2 |" in table and "Device: CPU" in table
+    assert "Device: CPU" in table
+    (row,) = [line for line in table.splitlines() if line.startswith("| plane | 2 |")]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[7] == "-" and cells[-1] == "-"  # graph-captured policy and GPU memory: CUDA only
 
 
 def test_profile_split_knows_the_env_layer_kernels():
