@@ -113,18 +113,21 @@ def randomize_model_kernel(
 @wp.kernel
 def restitution_kernel(
     env_restitution: wp.array[float],
+    ground_restitution: float,
     min_damping_ratio: float,
     # outputs
     geom_solref: wp.array2d[wp.vec2],
 ):
-    """Contact damping ratio standing in for a restitution coefficient e; launch (num_envs, ngeom).
+    """Contact damping ratio standing in for a restitution coefficient; launch (num_envs, ngeom).
 
-    A damped contact spring bounces back with e = exp(-zeta pi / sqrt(1 - zeta^2)), so
-    zeta = -ln e / sqrt(pi^2 + ln^2 e) (e = 0 -> zeta = 1, critically damped, MuJoCo's default).
-    The time constant (first entry) is kept.
+    A contact's restitution is the mean of the robot's drawn e and the ground's (PhysX's default
+    combine rule, under which the paper's ranges were drawn): e_c = (e + e_ground) / 2. A damped
+    contact spring bounces back with e_c = exp(-zeta pi / sqrt(1 - zeta^2)), so
+    zeta = -ln e_c / sqrt(pi^2 + ln^2 e_c) (e_c = 0 -> zeta = 1, critically damped, MuJoCo's
+    default). The time constant (first entry) is kept.
     """
     env, g = wp.tid()
-    e = env_restitution[env]
+    e = 0.5 * (env_restitution[env] + ground_restitution)
     zeta = float(1.0)
     if e > 1.0e-6:
         l = wp.log(e)

@@ -79,17 +79,6 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
 
     out["rollout_steps_per_s"] = _rate(rollout(runner._policy_step), steps, num_envs, device)
     if device.startswith("cuda"):
-        with torch.inference_mode():
-            captured = CapturedAct(runner._policy_step, runner.device)
-            if captured.captured:
-                out["rollout_steps_per_s_captured_policy"] = _rate(rollout(captured), steps, num_envs, device)
-                first = captured()[0].actions.clone()
-                replay, eager = captured()[0], runner._policy_step()[0]
-                out["captured_policy_matches_eager"] = bool(
-                    torch.allclose(replay.mean, eager.mean, atol=1e-5) and torch.allclose(replay.value, eager.value, atol=1e-5)
-                    and not torch.equal(first, replay.actions)  # fresh noise every replay
-                )
-    if device.startswith("cuda"):
         torch.cuda.reset_peak_memory_stats(device)
     collect, learn = 0.0, 0.0
     runner.collect()
@@ -111,7 +100,25 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
     if device.startswith("cuda"):
         out["peak_gpu_memory_gib"] = torch.cuda.max_memory_allocated(device) / 2**30
         out["warp_mempool_gib"] = wp.get_mempool_used_mem_current(device) / 2**30
+        out.update(_captured_rollout(runner, steps, num_envs, device, rollout))  # last: a failure may spoil torch's RNG
     return out
+
+
+def _captured_rollout(runner, steps: int, num_envs: int, device: str, rollout) -> dict:
+    """Rollout rate with the policy step replayed as a CUDA graph, and a check against eager inference."""
+    try:
+        with torch.inference_mode():
+            captured = CapturedAct(runner._policy_step, runner.device)
+            rate = _rate(rollout(captured), steps, num_envs, device)
+            first = captured()[0].actions.clone()
+            replay, eager = captured()[0], runner._policy_step()[0]
+            matches = bool(
+                torch.allclose(replay.mean, eager.mean, atol=1e-5) and torch.allclose(replay.value, eager.value, atol=1e-5)
+                and not torch.equal(first, replay.actions)  # fresh noise every replay
+            )
+        return {"rollout_steps_per_s_captured_policy": rate, "captured_policy_matches_eager": matches}
+    except RuntimeError as exc:
+        return {"captured_policy_error": str(exc)[:2000]}
 
 
 def project_kernel_names() -> set[str]:

@@ -73,16 +73,21 @@ def test_model_samples_in_range_and_reach_the_solver(env):
 
 
 def test_restitution_sets_contact_damping_ratio(env):
-    e = env.randomizer.restitution.numpy().astype(np.float64)
+    r = env.cfg.randomization
+    e = 0.5 * (env.randomizer.restitution.numpy().astype(np.float64) + r.ground_restitution)
     zeta = np.where(e > 1e-6, -np.log(np.maximum(e, 1e-12)) / np.sqrt(np.pi**2 + np.log(np.maximum(e, 1e-12)) ** 2), 1.0)
     zeta = np.maximum(zeta, env.cfg.randomization.restitution_min_damping_ratio)
     solref = env.solver.mjw_model.geom_solref.numpy()
     np.testing.assert_allclose(solref[:, :, 1], np.repeat(zeta[:, None], solref.shape[1], axis=1), rtol=1e-4)
-    # hand-worked: e = 0.5 -> ln e = -0.6931, zeta = 0.6931 / sqrt(9.8696 + 0.4805) = 0.2155
+    # hand-worked: robot e = 1.0 on a ground of e = 0 -> e_c = 0.5, ln e_c = -0.6931,
+    # zeta = 0.6931 / sqrt(9.8696 + 0.4805) = 0.2155
     out = wp.array(np.array([[[0.02, 1.0]]], np.float32), dtype=wp.vec2)
-    wp.launch(dr_k.restitution_kernel, dim=(1, 1), inputs=[wp.array([0.5], dtype=float), 0.05], outputs=[out])
+    wp.launch(dr_k.restitution_kernel, dim=(1, 1), inputs=[wp.array([1.0], dtype=float), 0.0, 0.05], outputs=[out])
     assert out.numpy()[0, 0, 1] == pytest.approx(0.2155, abs=1e-4)
     assert out.numpy()[0, 0, 0] == pytest.approx(0.02)
+    # the floor: e_c = 0.9 would give zeta = 0.0335 < 0.05
+    wp.launch(dr_k.restitution_kernel, dim=(1, 1), inputs=[wp.array([0.8], dtype=float), 1.0, 0.05], outputs=[out])
+    assert out.numpy()[0, 0, 1] == pytest.approx(0.05)
 
 
 def test_actuation_samples_in_range_and_only_reset_envs_resample(env):

@@ -109,11 +109,15 @@ class RandomizationConfig:
     payload_mass: tuple[float, float] = (-1.0, 3.0)
     friction: bool = True
     friction_range: tuple[float, float] = (0.2, 2.75)
-    # MuJoCo has no restitution coefficient: it is mapped to the contact damping ratio
-    # zeta = -ln(e) / sqrt(pi^2 + ln(e)^2) (zeta floored at restitution_min_damping_ratio).
+    # MuJoCo has no restitution coefficient: a contact's e_c = (e + ground_restitution) / 2 (the
+    # PhysX mean rule the paper's Isaac Gym setup drew e under, with a ground of e = 0) is mapped to
+    # the contact damping ratio zeta = -ln(e_c) / sqrt(pi^2 + ln(e_c)^2), floored at
+    # restitution_min_damping_ratio. Using e itself (e -> 1: zeta -> 0) makes resting contacts
+    # ring: robots standing still with a zero action bounced and fell within a second.
     restitution: bool = True
     restitution_range: tuple[float, float] = (0.0, 1.0)
-    restitution_min_damping_ratio: float = 0.05
+    ground_restitution: float = 0.0
+    restitution_min_damping_ratio: float = 0.2
     motor_strength: bool = True
     motor_strength_factor: tuple[float, float] = (0.8, 1.2)
     kp: bool = True
@@ -144,8 +148,11 @@ def no_randomization() -> RandomizationConfig:
 class SolverConfig:
     """MuJoCo-Warp solver sizing and options (per world)."""
 
+    # Contacts are pooled over worlds (nconmax x N); constraint rows are per world. Measured on rough
+    # terrain (H200, 4096 worlds, early training): ~10% of the contact pool in use, and a median
+    # of ~72 rows per world with peaks of ~240 while robots fall, hence 256.
     nconmax: int = 32
-    njmax: int = 160
+    njmax: int = 256
     iterations: int = 10
     ls_iterations: int = 20
     integrator: str = "implicitfast"

@@ -93,7 +93,7 @@ class DomainRandomizer:
             wp.launch(
                 dr_k.restitution_kernel,
                 dim=solref.shape,
-                inputs=[self.restitution, r.restitution_min_damping_ratio],
+                inputs=[self.restitution, r.ground_restitution, r.restitution_min_damping_ratio],
                 outputs=[solref],
                 device=self.device,
             )

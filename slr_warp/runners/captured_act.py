@@ -3,12 +3,12 @@
 The env's observation, history and extras are views of Warp arrays at fixed addresses, and the
 policy's parameters are updated in place, so one capture stays valid for the whole run: each
 replay reads the current observations and weights and draws fresh action noise (PyTorch advances
-the CUDA generator's offset per replay). On CPU, or where capture fails, the step runs eagerly.
+the CUDA generator's offset per replay). On CPU the step runs eagerly. A failed capture raises: it
+can leave torch's CUDA generator unusable, so there is no silent eager fallback.
 """
 
 from __future__ import annotations
 
-import warnings
 from typing import Callable
 
 import torch
@@ -27,18 +27,21 @@ class CapturedAct:
         self.out = None
         if not enabled or device.type != "cuda":
             return
+        stream = torch.cuda.current_stream(device)  # the env's (Warp's) stream: same ordering
+        for _ in range(warm_up):  # lazy initialisation (cuBLAS workspaces) must happen outside capture
+            fn()
+        torch.cuda.synchronize(device)
+        graph = torch.cuda.CUDAGraph()
         try:
-            stream = torch.cuda.current_stream(device)  # the env's (Warp's) stream: same ordering
-            for _ in range(warm_up):  # lazy initialisation (cuBLAS workspaces) must happen outside capture
-                fn()
-            torch.cuda.synchronize(device)
-            graph = torch.cuda.CUDAGraph()
-            with torch.cuda.graph(graph, stream=stream):
+            # thread_local: CUDA calls of other threads (loggers) do not invalidate this capture
+            with torch.cuda.graph(graph, stream=stream, capture_error_mode="thread_local"):
                 out = fn()
-            self.graph, self.out = graph, out
-        except RuntimeError as exc:  # keep training: eager inference is only slower
-            warnings.warn(f"policy inference runs eagerly: CUDA graph capture failed ({exc})", stacklevel=2)
-            torch.cuda.synchronize(device)
+        except RuntimeError as exc:
+            raise RuntimeError(
+                f"capturing the rollout's policy step as a CUDA graph failed ({exc}); "
+                "set runner.capture_policy = False to run policy inference eagerly"
+            ) from exc
+        self.graph, self.out = graph, out
 
     @property
     def captured(self) -> bool:
