@@ -104,8 +104,11 @@ class PPO:
         self.learning_rate = self.cfg.learning_rate
         # Set by a data-parallel runner: averages gradients and the KL over processes.
         self.distributed = None
+        # On CUDA one fused kernel updates every parameter instead of several per tensor: a
+        # minibatch step (~2,000 ATen calls) took ~11 ms on an H200 at 4096 envs, likely launch-bound.
+        on_cuda = all(p.is_cuda for p in self._parameters())
         self.optimizer = torch.optim.Adam(
-            self._parameter_groups(), lr=self.learning_rate, eps=self.cfg.adam_eps
+            self._parameter_groups(), lr=self.learning_rate, eps=self.cfg.adam_eps, fused=True if on_cuda else None
         )
 
     def _parameters(self) -> list[nn.Parameter]:
