@@ -9,6 +9,7 @@ can leave torch's CUDA generator unusable, so there is no silent eager fallback.
 
 from __future__ import annotations
 
+import gc
 from typing import Callable
 
 import torch
@@ -32,6 +33,8 @@ class CapturedAct:
             fn()
         torch.cuda.synchronize(device)
         graph = torch.cuda.CUDAGraph()
+        gc_was_enabled = gc.isenabled()
+        gc.disable()  # a finaliser run mid-capture (a Warp array or graph freed) would invalidate it
         try:
             # thread_local: CUDA calls of other threads (loggers) do not invalidate this capture
             with torch.cuda.graph(graph, stream=stream, capture_error_mode="thread_local"):
@@ -41,6 +44,9 @@ class CapturedAct:
                 f"capturing the rollout's policy step as a CUDA graph failed ({exc}); "
                 "set runner.capture_policy = False to run policy inference eagerly"
             ) from exc
+        finally:
+            if gc_was_enabled:
+                gc.enable()
         self.graph, self.out = graph, out
 
     @property
