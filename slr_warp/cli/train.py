@@ -86,9 +86,12 @@ def main(argv: list[str] | None = None) -> int:
         )
     try:
         runner.learn(remaining)
-    finally:
+    except BaseException:
         if distributed is not None:
-            distributed.close()
+            distributed.close(synchronize=False)
+        raise
+    if distributed is not None:
+        distributed.close()
     return 0
 
 

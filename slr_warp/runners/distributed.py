@@ -50,8 +50,13 @@ class Distributed:
         for tensor in module.state_dict().values():
             dist.broadcast(tensor, src=0)
 
-    def close(self) -> None:
+    def close(self, synchronize: bool = True) -> None:
+        """Leave the process group. ``synchronize`` waits for every rank first: a rank tearing
+        down its transport while a peer still uses it can abort the peer (seen with gloo). Pass
+        False after an error, when other ranks may never arrive."""
         if dist.is_initialized():
+            if synchronize:
+                dist.barrier()
             dist.destroy_process_group()
 
 
