@@ -66,7 +66,11 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
     out["env_steps_per_s_eager"] = _rate(lambda: env.step(zeros), max(steps // 4, 2), num_envs, device)
     env.graph = graph
     if profile:
-        out["profile"] = profile_step(env, 10)
+        try:
+            out["profile"] = profile_step(env, 10)
+        except RuntimeError as exc:  # keep the throughput figures if CUDA activity timing is unavailable
+            env.graph = graph
+            out["profile_error"] = str(exc)[:2000]
     out["env_overhead_vs_physics"] = out["physics_steps_per_s"] / out["env_steps_per_s_graph"] - 1.0
 
     runner = OnPolicyRunner(env, cfg, log_dir="/tmp/slr_bench")
