@@ -9,6 +9,7 @@ learning). It prints a table with the device name and writes JSON.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import platform
 import sys
@@ -60,28 +61,18 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
         with wp.ScopedCapture(device=env.device) as cap:
             physics()
         out["physics_steps_per_s"] = _rate(lambda: wp.capture_launch(cap.graph), steps, num_envs, device)
-    graph = env.graph
     out["env_steps_per_s_graph"] = _rate(lambda: env.step(zeros), steps, num_envs, device)
-    env.graph = None
-    out["env_steps_per_s_eager"] = _rate(lambda: env.step(zeros), max(steps // 4, 2), num_envs, device)
-    env.graph = graph
+    with _eager(env):
+        out["env_steps_per_s_eager"] = _rate(lambda: env.step(zeros), max(steps // 4, 2), num_envs, device)
     if profile:
         try:
             out["profile"] = profile_step(env, 10)
         except RuntimeError as exc:  # keep the throughput figures if CUDA activity timing is unavailable
-            env.graph = graph
             out["profile_error"] = str(exc)[:2000]
     out["env_overhead_vs_physics"] = out["physics_steps_per_s"] / out["env_steps_per_s_graph"] - 1.0
 
     runner = OnPolicyRunner(env, cfg, log_dir="/tmp/slr_bench")
-
-    def rollout(act):
-        def step():
-            with torch.inference_mode():
-                env.step(act()[0].actions)
-        return step
-
-    out["rollout_steps_per_s"] = _rate(rollout(runner._policy_step), steps, num_envs, device)
+    out["rollout_steps_per_s"] = _rate(_rollout(env, runner.policy_step), steps, num_envs, device)
     if device.startswith("cuda"):
         torch.cuda.reset_peak_memory_stats(device)
     collect, learn = 0.0, 0.0
@@ -104,18 +95,36 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
     if device.startswith("cuda"):
         out["peak_gpu_memory_gib"] = torch.cuda.max_memory_allocated(device) / 2**30
         out["warp_mempool_gib"] = wp.get_mempool_used_mem_current(device) / 2**30
-        out.update(_captured_rollout(runner, steps, num_envs, device, rollout))  # last: a failure may spoil torch's RNG
+        out.update(_captured_rollout(runner, steps, num_envs, device))  # last: a failure may spoil torch's RNG
     return out
 
 
-def _captured_rollout(runner, steps: int, num_envs: int, device: str, rollout) -> dict:
+@contextlib.contextmanager
+def _eager(env):
+    """Step ``env`` kernel by kernel inside the block instead of replaying its captured graph."""
+    graph, env.graph = env.graph, None
+    try:
+        yield
+    finally:
+        env.graph = graph
+
+
+def _rollout(env, act):
+    """One rollout step: ``act()`` -> (PolicyStep, extras), then the env steps with its actions."""
+    def step():
+        with torch.inference_mode():
+            env.step(act()[0].actions)
+    return step
+
+
+def _captured_rollout(runner, steps: int, num_envs: int, device: str) -> dict:
     """Rollout rate with the policy step replayed as a CUDA graph, and a check against eager inference."""
     try:
         with torch.inference_mode():
-            captured = CapturedAct(runner._policy_step, runner.device)
-            rate = _rate(rollout(captured), steps, num_envs, device)
+            captured = CapturedAct(runner.policy_step, runner.device)
+            rate = _rate(_rollout(runner.env, captured), steps, num_envs, device)
             first = captured()[0].actions.clone()
-            replay, eager = captured()[0], runner._policy_step()[0]
+            replay, eager = captured()[0], runner.policy_step()[0]
             matches = bool(
                 torch.allclose(replay.mean, eager.mean, atol=1e-5) and torch.allclose(replay.value, eager.value, atol=1e-5)
                 and not torch.equal(first, replay.actions)  # fresh noise every replay
@@ -146,14 +155,13 @@ def profile_step(env, steps: int) -> dict:
     """
     if not env.device.startswith("cuda"):
         return {}
-    graph, env.graph = env.graph, None
     zeros = torch.zeros(env.num_envs, env.num_actions, device=env.obs_t.device)
-    env.step(zeros)
-    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_KERNEL_BUILTIN | wp.TIMING_MEMCPY | wp.TIMING_MEMSET)
-    for _ in range(steps):
+    with _eager(env):
         env.step(zeros)
-    results = wp.timing_end()
-    env.graph = graph
+        wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_KERNEL_BUILTIN | wp.TIMING_MEMCPY | wp.TIMING_MEMSET)
+        for _ in range(steps):
+            env.step(zeros)
+        results = wp.timing_end()
     ours = project_kernel_names()
     totals: dict[str, float] = {}
     for r in results:

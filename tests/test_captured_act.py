@@ -1,4 +1,4 @@
-"""CapturedAct: eager on CPU (the same calls, the same results); the rollout uses it transparently."""
+"""CapturedAct on CPU: no capture, no warm-up calls, a fresh eager call every time."""
 
 import torch
 

@@ -64,12 +64,11 @@ class OnPolicyRunner:
         policy acts in, given to the policy's training path and stored with the step.
         """
         env, storage, spec = self.env, self.storage, self.spec
-        history_in = lambda: env.history_t if self.uses_history else None  # noqa: E731
         with torch.inference_mode():
             if self._act is None:
-                self._act = CapturedAct(self._policy_step, self.device, enabled=self.cfg.runner.capture_policy)
+                self._act = CapturedAct(self.policy_step, self.device, enabled=self.cfg.runner.capture_policy)
             for _ in range(storage.num_steps):
-                obs, hist = env.obs_t, history_in()
+                obs, hist = env.obs_t, self._history()
                 step, extras = self._act()
                 storage.add_policy_step(
                     obs, hist, step.actions, step.log_prob, step.value, step.mean, step.std, extras=extras
@@ -77,14 +76,16 @@ class OnPolicyRunner:
                 _, reward, done, info = env.step(step.actions)
                 storage.add_env_step(reward, done, info["time_out"], info["history"] if self.uses_history else None)
                 self.stats.update(reward, done, env.episode_reward_means_t, env.episode_reset_count_t)
-            self.alg.compute_returns(storage, env.obs_t, history_in(), spec.read_extras(env))
+            self.alg.compute_returns(storage, env.obs_t, self._history(), spec.read_extras(env))
 
-    def _policy_step(self):
-        """Extras of the current state and the policy's sampled step on the env's live views."""
-        env = self.env
-        extras = self.spec.read_extras(env)
-        step = self.alg.policy.act(env.obs_t, env.history_t if self.uses_history else None, extras)
-        return step, extras
+    def _history(self):
+        """The env's live history view when the method reads o^H, else None."""
+        return self.env.history_t if self.uses_history else None
+
+    def policy_step(self):
+        """(PolicyStep, extras) for the env's current state, read from its live views."""
+        extras = self.spec.read_extras(self.env)
+        return self.alg.policy.act(self.env.obs_t, self._history(), extras), extras
 
     def learn(self, num_iterations: int) -> list[dict[str, float]]:
         """Run ``num_iterations`` more iterations; returns each iteration's logged scalars."""
