@@ -42,7 +42,7 @@ def _rate(fn, steps: int, num_envs: int, device: str) -> float:
 
 
 def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: str, algo: str,
-              profile: bool = False) -> dict:
+              profile: bool = False, captured_policy: bool = True) -> dict:
     cfg = train_config(algo, num_envs=num_envs, terrain=terrain)
     env = make_env(cfg, device)
     out = {"num_envs": num_envs, "terrain": terrain, "algo": algo}
@@ -95,7 +95,8 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
     if device.startswith("cuda"):
         out["peak_gpu_memory_gib"] = torch.cuda.max_memory_allocated(device) / 2**30
         out["warp_mempool_gib"] = wp.get_mempool_used_mem_current(device) / 2**30
-        out.update(_captured_rollout(runner, steps, num_envs, device))  # last: a failure may spoil torch's RNG
+        if captured_policy:  # last: a failed capture may leave torch's CUDA generator unusable
+            out.update(_captured_rollout(runner, steps, num_envs, device))
     return out
 
 
@@ -132,6 +133,48 @@ def _captured_rollout(runner, steps: int, num_envs: int, device: str) -> dict:
         return {"rollout_steps_per_s_captured_policy": rate, "captured_policy_matches_eager": matches}
     except RuntimeError as exc:
         return {"captured_policy_error": str(exc)[:2000]}
+
+
+def solver_sweep(num_envs: int, device: str, steps: int, terrain: str, settings: list[tuple[int, int]],
+                 algo: str = "slr") -> list[dict]:
+    """Physics-only rate for each (iterations, ls_iterations) cap of MuJoCo-Warp's solver.
+
+    One env is built; for every setting the solver's options are changed in place and the
+    ``decimation`` substeps are captured again. Alongside the rate it reports how many solver
+    iterations the worlds took on the last substep (mean and max over worlds) and the share of
+    worlds that stopped at the cap: whether a lower cap leaves the solution unconverged.
+    """
+    cfg = train_config(algo, num_envs=num_envs, terrain=terrain)
+    env = make_env(cfg, device)
+    zeros = torch.zeros(num_envs, env.num_actions, device=env.obs_t.device)
+    for _ in range(50):
+        env.step(zeros)
+    opt = env.solver.mjw_model.opt
+    default = (opt.iterations, opt.ls_iterations)
+    out = []
+    with wp.ScopedDevice(env.device):
+        def physics():
+            for _ in range(env.cfg.decimation):
+                env.solver.step(env.state_0, env.state_1, env.control, None, env.cfg.sim_dt)
+                env.state_0, env.state_1 = env.state_1, env.state_0
+
+        try:
+            for iterations, ls_iterations in settings:
+                opt.iterations, opt.ls_iterations = int(iterations), int(ls_iterations)
+                physics()
+                with wp.ScopedCapture(device=env.device) as cap:
+                    physics()
+                rate = _rate(lambda: wp.capture_launch(cap.graph), steps, num_envs, device)
+                niter = env.solver.mjw_data.solver_niter.numpy()
+                out.append({
+                    "num_envs": num_envs, "terrain": terrain, "iterations": int(iterations),
+                    "ls_iterations": int(ls_iterations), "physics_steps_per_s": rate,
+                    "solver_niter_mean": float(niter.mean()), "solver_niter_max": int(niter.max()),
+                    "share_at_cap": float((niter >= iterations).mean()),
+                })
+        finally:
+            opt.iterations, opt.ls_iterations = default
+    return out
 
 
 def project_kernel_names() -> set[str]:
@@ -195,18 +238,56 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--iterations", type=int, default=3, help="training iterations timed")
     p.add_argument("--json", default=None, help="write the results here")
     p.add_argument("--profile", action="store_true", help="also time every GPU kernel of an eager env step")
+    p.add_argument("--solver-sweep", nargs="+", default=None, metavar="IT,LS",
+                   help="only time the physics for these solver caps, e.g. 10,20 4,10 2,6")
     args = p.parse_args(argv)
     device = resolve_device(args.device)
     results = {"device": device_name(device), "date": time.strftime("%Y-%m-%d"), "command": " ".join(sys.argv), "runs": []}
+    if args.solver_sweep:
+        return _main_sweep(args, device, results)
+    sizes = [(terrain, n) for terrain in args.terrain for n in args.num_envs]
+    for terrain, n in sizes:
+        # the graph-captured policy is timed once, on the last size: if its capture fails, torch's
+        # CUDA generator can stay unusable for the rest of the process
+        last = (terrain, n) == sizes[-1]
+        r = bench_one(n, device, args.steps, args.iterations, terrain, args.algo, args.profile, captured_policy=last)
+        results["runs"].append(r)
+        print(json.dumps(r), flush=True)
+        if args.json:  # after every size, so that a run cut short keeps what it measured
+            with open(args.json, "w") as f:
+                json.dump(results, f, indent=2)
+    print(format_table(results))
+    return 0
+
+
+def _parse_caps(items: list[str]) -> list[tuple[int, int]]:
+    caps = []
+    for item in items:
+        try:
+            it, ls = (int(v) for v in item.split(","))
+        except ValueError:
+            raise SystemExit(f"--solver-sweep takes ITERATIONS,LS_ITERATIONS pairs such as 10,20; got {item!r}")
+        if it < 1 or ls < 1:
+            raise SystemExit(f"--solver-sweep caps must be >= 1, got {item!r}")
+        caps.append((it, ls))
+    return caps
+
+
+def _main_sweep(args, device: str, results: dict) -> int:
+    caps = _parse_caps(args.solver_sweep)
+    results["solver_sweep"] = []
     for terrain in args.terrain:
         for n in args.num_envs:
-            r = bench_one(n, device, args.steps, args.iterations, terrain, args.algo, args.profile)
-            results["runs"].append(r)
-            print(json.dumps(r), flush=True)
-            if args.json:  # after every size, so that a run cut short keeps what it measured
+            results["solver_sweep"] += solver_sweep(n, device, args.steps, terrain, caps, args.algo)
+            if args.json:
                 with open(args.json, "w") as f:
                     json.dump(results, f, indent=2)
-    print(format_table(results))
+    print(f"Device: {results['device']} ({results['date']})\n")
+    print("| terrain | envs | iterations | ls_iterations | physics env-steps/s | solver iterations mean / max | worlds at cap |")
+    print("|" + "---|" * 7)
+    for r in results["solver_sweep"]:
+        print(f"| {r['terrain']} | {r['num_envs']} | {r['iterations']} | {r['ls_iterations']} | {r['physics_steps_per_s']:,.0f} | "
+              f"{r['solver_niter_mean']:.2f} / {r['solver_niter_max']} | {100 * r['share_at_cap']:.1f}% |")
     return 0
 
 

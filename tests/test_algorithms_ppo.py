@@ -7,7 +7,7 @@ import torch
 
 from slr_warp.algorithms.config import AlgorithmConfig, PPOConfig, SLRConfig
 from slr_warp.algorithms.factory import build_algorithm, build_storage
-from slr_warp.algorithms.ppo import PPO, adaptive_learning_rate, gaussian_kl
+from slr_warp.algorithms.ppo import PPO, adaptive_learning_rate, adaptive_learning_rate_, gaussian_kl
 from slr_warp.algorithms.storage import RolloutStorage
 from tiny_configs import SMALL
 
@@ -100,6 +100,23 @@ def test_update_changes_parameters_and_logs_finite(method):
     assert 1e-5 <= logs["lr"] <= 1e-2
 
 
+@pytest.mark.parametrize("lr", [1e-3, 1.2e-5, 8e-3])
+@pytest.mark.parametrize("kl", [0.05, 0.001, 0.01, 0.0, 0.02, 0.005, 0.0025])
+def test_device_learning_rate_rule_matches_the_host_rule(lr, kl):
+    # the in-place tensor rule the optimiser reads must take the same branch and clamp as rsl_rl's
+    t = torch.tensor(lr, dtype=torch.float32)
+    out = adaptive_learning_rate_(t, torch.tensor(kl), 0.01)
+    assert out is t
+    assert float(t) == pytest.approx(adaptive_learning_rate(lr, kl, 0.01), rel=1e-6)
+
+
+def test_adaptive_groups_read_the_learning_rate_tensor():
+    ppo, _, logs = _trained()
+    lr = ppo.optimizer.param_groups[0]["lr"]
+    assert isinstance(lr, torch.Tensor) and lr.data_ptr() == ppo._lr.data_ptr()
+    assert float(lr) == pytest.approx(logs["lr"])
+
+
 def test_optimizer_holds_every_parameter_once():
     ppo, _, _ = _trained()
     params = [p for group in ppo.optimizer.param_groups for p in group["params"]]
@@ -115,8 +132,8 @@ def test_save_load_round_trip(tmp_path):
     assert not torch.equal(fresh.policy.encoder[0].weight, ppo.policy.encoder[0].weight)
     state = fresh.load(tmp_path / "model.pt")
     assert state["iteration"] == 7
-    assert fresh.learning_rate == 3.3e-4
-    assert all(g["lr"] == 3.3e-4 for g in fresh.optimizer.param_groups)
+    assert fresh.learning_rate == pytest.approx(3.3e-4)
+    assert all(float(g["lr"]) == pytest.approx(3.3e-4) for g in fresh.optimizer.param_groups)
     for (name, a), b in zip(
         ppo.policy.state_dict().items(), fresh.policy.state_dict().values(), strict=True
     ):

@@ -29,3 +29,23 @@ def test_profile_split_knows_the_env_layer_kernels():
     # the PD law (run every substep) and the fused reward kernel belong to the env layer
     assert {"pd_torque_kernel", "compute_rewards", "observation_kernel"} <= names
     assert not any(n.startswith("mjw") for n in names)
+
+
+def test_solver_sweep_restores_the_caps_and_reports_iterations(tmp_path, capsys):
+    import pytest
+
+    from slr_warp.bench import solver_sweep
+
+    runs = solver_sweep(4, "cpu", 2, "plane", [(10, 20), (1, 3)])
+    assert [(r["iterations"], r["ls_iterations"]) for r in runs] == [(10, 20), (1, 3)]
+    for r in runs:
+        assert r["physics_steps_per_s"] > 0
+        # no world can take more iterations than its cap, and at cap 1 every world stops there
+        assert 0 < r["solver_niter_mean"] <= r["solver_niter_max"] <= r["iterations"]
+    assert runs[1]["solver_niter_max"] == 1 and runs[1]["share_at_cap"] == 1.0
+    with pytest.raises(SystemExit, match="ITERATIONS,LS_ITERATIONS"):
+        main(["--device", "cpu", "--solver-sweep", "10"])
+    out = tmp_path / "sweep.json"
+    assert main(["--device", "cpu", "--num-envs", "2", "--steps", "2", "--solver-sweep", "3,6", "--json", str(out)]) == 0
+    (row,) = json.loads(out.read_text())["solver_sweep"]
+    assert (row["iterations"], row["ls_iterations"]) == (3, 6)

@@ -1,6 +1,7 @@
 """A few CPU training iterations: TensorBoard events, checkpoints, exact resume, CLI errors."""
 
 import json
+import re
 
 import pytest
 import torch
@@ -108,3 +109,34 @@ def test_keys_added_since_a_checkpoint_count_as_defaults():
     cfg.env.height_scan = True
     with pytest.raises(ckpt.CheckpointError, match="height_scan"):
         ckpt.check_compatible(state, cfg)
+
+
+def test_sigterm_to_a_background_run_writes_a_checkpoint(tmp_path):
+    # started the way `nohup train_slr.py &` starts it (SIGINT ignored), stopped the way a batch
+    # scheduler stops it (SIGTERM): the run must end cleanly with a checkpoint of where it got to
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    run = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "slr_warp.cli.train", "--device", "cpu", "--num-envs", "4", "--terrain", "plane",
+         "--max-iterations", "100000", "--save-interval", "1", "--log-dir", str(run)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
+    try:
+        deadline = time.time() + 240
+        while not (run / "model_2.pt").exists():  # training is under way
+            assert proc.poll() is None and time.time() < deadline, proc.stdout.read() if proc.poll() is not None else "no start"
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, out
+    stopped = re.search(r"interrupted at iteration (\d+): writing a checkpoint", out)
+    assert stopped, out
+    assert (run / f"model_{stopped.group(1)}.pt").exists() and int(stopped.group(1)) >= 2

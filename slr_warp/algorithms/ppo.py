@@ -78,6 +78,28 @@ def adaptive_learning_rate(
     return min(max(learning_rate, lr_min), lr_max)
 
 
+@torch.no_grad()
+def adaptive_learning_rate_(
+    learning_rate: Tensor,
+    kl: Tensor,
+    desired_kl: float,
+    factor: float = 1.5,
+    lr_min: float = 1e-5,
+    lr_max: float = 1e-2,
+) -> Tensor:
+    """:func:`adaptive_learning_rate` on a 0-d tensor, in place and without leaving the device.
+
+    Reading the KL on the host every minibatch would stall the GPU until the CPU had queued the
+    next step; the optimiser reads the rate from this tensor instead.
+    """
+    scale = torch.where(
+        kl > 2.0 * desired_kl,
+        1.0 / factor,
+        torch.where((kl > 0.0) & (kl < desired_kl / 2.0), factor, 1.0),
+    )
+    return learning_rate.mul_(scale.to(learning_rate.dtype)).clamp_(lr_min, lr_max)
+
+
 def _normalize(values: Tensor, mean: Tensor, std: Tensor) -> Tensor:
     return (values - mean) / (std + 1e-8)
 
@@ -101,15 +123,19 @@ class PPO:
         self.policy = policy
         self.cfg = cfg or PPOConfig()
         self.extensions: dict[str, Extension] = dict(extensions or {})
-        self.learning_rate = self.cfg.learning_rate
+        # The adaptive learning rate lives on the parameters' device (0-d, float32) and is the
+        # ``lr`` of every adaptive Adam group, so that the KL rule never syncs with the host.
+        params = self._parameters()
+        self._lr = torch.tensor(self.cfg.learning_rate, dtype=torch.float32, device=params[0].device if params else None)
         # Set by a data-parallel runner: averages gradients and the KL over processes.
         self.distributed = None
         # On CUDA one fused kernel updates every parameter instead of several per tensor: a
         # minibatch step (~2,000 ATen calls) took ~11 ms on an H200 at 4096 envs, likely launch-bound.
-        on_cuda = all(p.is_cuda for p in self._parameters())
+        on_cuda = all(p.is_cuda for p in params)
         self.optimizer = torch.optim.Adam(
-            self._parameter_groups(), lr=self.learning_rate, eps=self.cfg.adam_eps, fused=True if on_cuda else None
+            self._parameter_groups(), lr=self.cfg.learning_rate, eps=self.cfg.adam_eps, fused=True if on_cuda else None
         )
+        self._bind_learning_rate()
 
     def _parameters(self) -> list[nn.Parameter]:
         params = list(self.policy.parameters())
@@ -142,11 +168,23 @@ class PPO:
         shared = {"max_grad_norm": self.cfg.max_grad_norm, "adaptive": True}
         return [{"params": main, **shared}, *own]
 
+    @property
+    def learning_rate(self) -> float:
+        """The adaptive learning rate (reading it waits for the GPU)."""
+        return float(self._lr)
+
+    @learning_rate.setter
+    def learning_rate(self, value: float) -> None:
+        self._set_learning_rate(value)
+
     def _set_learning_rate(self, learning_rate: float) -> None:
-        self.learning_rate = learning_rate
+        self._lr.fill_(float(learning_rate))
+        self._bind_learning_rate()
+
+    def _bind_learning_rate(self) -> None:
         for group in self.optimizer.param_groups:
             if group.get("adaptive", True):
-                group["lr"] = learning_rate
+                group["lr"] = self._lr
 
     @torch.no_grad()
     def compute_returns(
@@ -168,16 +206,7 @@ class PPO:
             if self.distributed is not None:
                 self.distributed.mean_(kl)  # every rank adapts its lr identically
         if cfg.schedule == "adaptive":
-            self._set_learning_rate(
-                adaptive_learning_rate(
-                    self.learning_rate,
-                    float(kl),
-                    cfg.desired_kl,
-                    cfg.lr_factor,
-                    cfg.lr_min,
-                    cfg.lr_max,
-                )
-            )
+            adaptive_learning_rate_(self._lr, kl, cfg.desired_kl, cfg.lr_factor, cfg.lr_min, cfg.lr_max)
         ratio = torch.exp(ev.log_prob - batch.old_log_prob)
         advantages = batch.advantages
         surrogate = torch.max(

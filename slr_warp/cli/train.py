@@ -84,8 +84,11 @@ def main(argv: list[str] | None = None) -> int:
             f"training {cfg.algo} on {env.num_envs} envs{ranks} ({device}), terrain {cfg.terrain}, "
             f"iterations {runner.iteration}..{cfg.runner.max_iterations}, logs in {log_dir}"
         )
+    from slr_warp.cli.signals import interrupt_on_stop_signals
+
     try:
-        runner.learn(remaining)
+        with interrupt_on_stop_signals():  # SIGINT / SIGTERM: checkpoint, then exit
+            runner.learn(remaining)
     except BaseException:
         if distributed is not None:
             distributed.close(synchronize=False)
