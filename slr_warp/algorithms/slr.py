@@ -111,9 +111,9 @@ class SLRLoss:
             raise ValueError("the SLR loss needs history and next_history in the rollout storage")
         cfg = self.cfg
         model = self.model if self.model is not None else policy
-        latent = model.encode(batch.history)
+        # one encoder pass over o^H_t and o^H_{t+1} together: half the kernel launches of two passes
+        latent, next_latent = model.encode(torch.cat((batch.history, batch.next_history))).chunk(2)
         prediction = model.predict_next_latent(latent, batch.actions)
-        next_latent = model.encode(batch.next_history)
         negative_index = sample_negative_indices(
             next_latent.shape[0], next_latent.device, self.generator
         )
