@@ -234,6 +234,40 @@ class PPO:
         }
         return loss, logs
 
+    def advantage_statistics(self, storage: RolloutStorage) -> tuple[Tensor | None, Tensor | None]:
+        """Mean and std of the whole rollout's advantages (0-d) for batch normalisation, else None."""
+        if self.cfg.advantage_normalization == "batch":
+            return storage.advantages.mean(), storage.advantages.std()
+        return None, None
+
+    def minibatch_step(self, batch: Batch, adv_mean: Tensor | None, adv_std: Tensor | None) -> dict[str, Tensor]:
+        """One gradient step on ``batch``: losses, backward, clipping per group, Adam.
+
+        Returns the detached scalars to log (0-d tensors, still on the device). Nothing here
+        waits for the GPU, so the step can be replayed as a CUDA graph.
+        """
+        cfg = self.cfg
+        if cfg.advantage_normalization == "batch":
+            batch = dataclasses.replace(batch, advantages=_normalize(batch.advantages, adv_mean, adv_std))
+        elif cfg.advantage_normalization == "minibatch":
+            adv = batch.advantages
+            batch = dataclasses.replace(batch, advantages=_normalize(adv, adv.mean(), adv.std()))
+        loss, logs = self._ppo_loss(batch)
+        for name, ext in self.extensions.items():
+            ext_loss, ext_logs = ext.loss(batch, self.policy)
+            loss = loss + ext_loss
+            logs.update({f"{name}/{key}": value for key, value in ext_logs.items()})
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.distributed is not None:
+            self.distributed.average_gradients(
+                [p for group in self.optimizer.param_groups for p in group["params"]]
+            )
+        for group in self.optimizer.param_groups:
+            nn.utils.clip_grad_norm_(group["params"], group.get("max_grad_norm", cfg.max_grad_norm))
+        self.optimizer.step()
+        return {key: value.detach() if isinstance(value, Tensor) else value for key, value in logs.items()}
+
     def update(
         self, storage: RolloutStorage, generator: torch.Generator | None = None
     ) -> dict[str, float]:
@@ -243,40 +277,12 @@ class PPO:
         Returns the mean over minibatches of ``surrogate``, ``value``, ``entropy``, ``kl``,
         ``clip_fraction`` and every extension's ``"<name>/<key>"``, plus the final ``lr``.
         """
-        cfg = self.cfg
-        adv_mean = adv_std = None
-        if cfg.advantage_normalization == "batch":
-            adv_mean, adv_std = storage.advantages.mean(), storage.advantages.std()
+        adv_mean, adv_std = self.advantage_statistics(storage)
         sums: dict[str, Tensor | float] = {}
         count = 0
-        for batch in storage.minibatches(cfg.num_mini_batches, cfg.num_learning_epochs, generator):
-            if cfg.advantage_normalization == "batch":
-                batch = dataclasses.replace(
-                    batch, advantages=_normalize(batch.advantages, adv_mean, adv_std)
-                )
-            elif cfg.advantage_normalization == "minibatch":
-                adv = batch.advantages
-                batch = dataclasses.replace(
-                    batch, advantages=_normalize(adv, adv.mean(), adv.std())
-                )
-            loss, logs = self._ppo_loss(batch)
-            for name, ext in self.extensions.items():
-                ext_loss, ext_logs = ext.loss(batch, self.policy)
-                loss = loss + ext_loss
-                logs.update({f"{name}/{key}": value for key, value in ext_logs.items()})
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if self.distributed is not None:
-                self.distributed.average_gradients(
-                    [p for group in self.optimizer.param_groups for p in group["params"]]
-                )
-            for group in self.optimizer.param_groups:
-                nn.utils.clip_grad_norm_(
-                    group["params"], group.get("max_grad_norm", cfg.max_grad_norm)
-                )
-            self.optimizer.step()
+        for index in storage.minibatch_indices(self.cfg.num_mini_batches, self.cfg.num_learning_epochs, generator):
+            logs = self.minibatch_step(storage.gather(index), adv_mean, adv_std)
             for key, value in logs.items():
-                value = value.detach() if isinstance(value, Tensor) else value
                 sums[key] = sums.get(key, 0.0) + value
             count += 1
         storage.clear()

@@ -230,30 +230,44 @@ class RolloutStorage:
         ``num_mini_batches`` equal parts; ``T*N % num_mini_batches`` samples are left out of
         that epoch.
         """
+        for index in self.minibatch_indices(num_mini_batches, num_epochs, generator):
+            yield self.gather(index)
+
+    def minibatch_indices(
+        self, num_mini_batches: int, num_epochs: int = 1, generator: torch.Generator | None = None
+    ) -> Iterator[Tensor]:
+        """The sample indices (B,) int64 of each minibatch :meth:`minibatches` yields, in order."""
+        size = self.minibatch_size(num_mini_batches)
+        for _ in range(num_epochs):
+            order = torch.randperm(self.batch_size, device=self.device, generator=generator)
+            for i in range(num_mini_batches):
+                yield order[i * size : (i + 1) * size]
+
+    def minibatch_size(self, num_mini_batches: int) -> int:
         size = self.batch_size // num_mini_batches
         if size < 1:
             raise ValueError(
                 f"{self.batch_size} samples cannot fill {num_mini_batches} minibatches"
             )
-        flat = {
-            "obs": self._flat(self.obs),
-            "history": self._flat(self.history),
-            "next_history": self._flat(self.next_history),
-            "actions": self._flat(self.actions),
-            "old_log_prob": self._flat(self.log_probs),
-            "old_values": self._flat(self.values),
-            "old_mean": self._flat(self.action_mean),
-            "old_std": self._flat(self.action_std),
-            "returns": self._flat(self.returns),
-            "advantages": self._flat(self.advantages),
-            "rewards": self._flat(self.rewards),
-            "dones": self._flat(self.dones),
-            "time_outs": self._flat(self.time_outs),
-        }
-        extras = {name: self._flat(value) for name, value in self.extras.items()}
-        for _ in range(num_epochs):
-            order = torch.randperm(self.batch_size, device=self.device, generator=generator)
-            for i in range(num_mini_batches):
-                index = order[i * size : (i + 1) * size]
-                fields = {k: (v[index] if v is not None else None) for k, v in flat.items()}
-                yield Batch(**fields, extras={k: v[index] for k, v in extras.items()})
+        return size
+
+    def gather(self, index: Tensor) -> Batch:
+        """The samples ``index`` (B,) of the flattened rollout (T*N samples) as a :class:`Batch`."""
+        flat = self._flat
+        pick = lambda t: flat(t)[index] if t is not None else None  # noqa: E731
+        return Batch(
+            obs=pick(self.obs),
+            history=pick(self.history),
+            next_history=pick(self.next_history),
+            actions=pick(self.actions),
+            old_log_prob=pick(self.log_probs),
+            old_values=pick(self.values),
+            old_mean=pick(self.action_mean),
+            old_std=pick(self.action_std),
+            returns=pick(self.returns),
+            advantages=pick(self.advantages),
+            rewards=pick(self.rewards),
+            dones=pick(self.dones),
+            time_outs=pick(self.time_outs),
+            extras={name: flat(value)[index] for name, value in self.extras.items()},
+        )
