@@ -18,6 +18,7 @@ import time
 import torch
 import warp as wp
 
+from slr_warp.algorithms.captured_update import CapturedUpdate
 from slr_warp.envs.device import resolve_device
 from slr_warp.envs.factory import make_env
 from slr_warp.runners.captured_act import CapturedAct
@@ -97,6 +98,7 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
         out["warp_mempool_gib"] = wp.get_mempool_used_mem_current(device) / 2**30
         if captured_policy:  # last: a failed capture may leave torch's CUDA generator unusable
             out.update(_captured_rollout(runner, steps, num_envs, device))
+            out.update(_captured_learning(runner, iterations, device))
     return out
 
 
@@ -175,6 +177,25 @@ def solver_sweep(num_envs: int, device: str, steps: int, terrain: str, settings:
         finally:
             opt.iterations, opt.ls_iterations = default
     return out
+
+
+def _captured_learning(runner, iterations: int, device: str) -> dict:
+    """Learning time per iteration with each minibatch step replayed as a CUDA graph."""
+    try:
+        updater = CapturedUpdate(runner.alg, runner.storage)
+        runner.collect()
+        updater.update()  # warm-up steps and the capture
+        learn = 0.0
+        for _ in range(iterations):
+            runner.collect()
+            _sync(device)
+            t0 = time.perf_counter()
+            updater.update()
+            _sync(device)
+            learn += time.perf_counter() - t0
+        return {"learning_s_per_iteration_captured": learn / iterations, "update_captured": updater.captured}
+    except RuntimeError as exc:
+        return {"captured_update_error": str(exc)[:2000]}
 
 
 def project_kernel_names() -> set[str]:

@@ -25,6 +25,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-dir", default=None, help="run directory (default: runs/<algo>_<time>)")
     p.add_argument("--resume", default=None, help="checkpoint (model_N.pt) to continue from")
     p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints (default 100)")
+    p.add_argument("--capture-policy", action="store_true",
+                   help="CUDA: replay the rollout's policy inference as a CUDA graph (experimental)")
+    p.add_argument("--capture-update", action="store_true",
+                   help="CUDA, one process: replay each PPO minibatch step as a CUDA graph (experimental)")
     p.add_argument("--headless", action="store_true", default=True, help="accepted for familiarity; always headless")
     return p
 
@@ -55,6 +59,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg.runner.max_iterations = args.max_iterations
     if args.save_interval is not None:
         cfg.runner.save_interval = args.save_interval
+    cfg.runner.capture_policy = args.capture_policy
+    cfg.runner.capture_update = args.capture_update
     if args.resume:
         log_dir = Path(args.log_dir) if args.log_dir else Path(args.resume).resolve().parent
     else:

@@ -43,8 +43,10 @@ class RunnerConfig:
     max_iterations: int = 6000
     save_interval: int = 100
     experiment: str = "go2_slr"
-    # replay the rollout's policy inference as a CUDA graph (CUDA only; eager where capture fails)
+    # replay the rollout's policy inference as a CUDA graph (CUDA only; a failed capture raises)
     capture_policy: bool = False
+    # replay each PPO minibatch step as a CUDA graph (CUDA, one process; a failed capture raises)
+    capture_update: bool = False
 
 
 @dataclass

@@ -8,6 +8,7 @@ from pathlib import Path
 import torch
 from rich.console import Console
 
+from slr_warp.algorithms.captured_update import CapturedUpdate
 from slr_warp.algorithms.factory import build_algorithm_and_spec, build_storage
 from slr_warp.envs.reward_config import REWARD_TERMS
 from slr_warp.runners import checkpoint as ckpt
@@ -42,6 +43,7 @@ class OnPolicyRunner:
         self.iteration = 0
         self._writer = None
         self._act = None  # the rollout's policy step, captured on first use where enabled
+        self._update = None  # the learning phase, its minibatch step captured on first use where enabled
 
     # ------------------------------------------------------------------ logging
     @property
@@ -77,6 +79,14 @@ class OnPolicyRunner:
                 storage.add_env_step(reward, done, info["time_out"], info["history"] if self.uses_history else None)
                 self.stats.update(reward, done, env.episode_reward_means_t, env.episode_reset_count_t)
             self.alg.compute_returns(storage, env.obs_t, self._history(), spec.read_extras(env))
+
+    def update(self) -> dict[str, float]:
+        """The learning phase on the collected rollout (PPO + the method's extensions)."""
+        if not self.cfg.runner.capture_update:
+            return self.alg.update(self.storage)
+        if self._update is None:  # after any checkpoint load: the optimiser's state is final here
+            self._update = CapturedUpdate(self.alg, self.storage)
+        return self._update.update()
 
     def _history(self):
         """The env's live history view when the method reads o^H, else None."""
@@ -114,7 +124,7 @@ class OnPolicyRunner:
             self.collect()
             self._synchronize()
             t1 = time.perf_counter()
-            losses = self.alg.update(self.storage)
+            losses = self.update()
             self._synchronize()
             t2 = time.perf_counter()
             self.iteration += 1
