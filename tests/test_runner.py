@@ -140,3 +140,21 @@ def test_sigterm_to_a_background_run_writes_a_checkpoint(tmp_path):
     stopped = re.search(r"interrupted at iteration (\d+): writing a checkpoint", out)
     assert stopped, out
     assert (run / f"model_{stopped.group(1)}.pt").exists() and int(stopped.group(1)) >= 2
+
+
+def test_capture_update_flag_trains_like_the_plain_update_on_cpu(tmp_path):
+    # on CPU runner.capture_update takes the static-buffer path eagerly: same losses, same weights
+    histories, weights = [], []
+    for flag in (False, True):
+        cfg = small_config("slr")
+        cfg.runner.capture_update = flag
+        torch.manual_seed(3)
+        runner = make_runner(cfg, tmp_path / f"run_{flag}")
+        histories.append(runner.learn(2))
+        weights.append(runner.alg.policy.state_dict())
+    for plain, captured in zip(*histories, strict=True):
+        for key, value in plain.items():
+            if key.startswith("loss/"):
+                assert captured[key] == pytest.approx(value, rel=1e-5, abs=1e-7), key
+    for name, value in weights[0].items():
+        torch.testing.assert_close(weights[1][name], value, msg=name)
