@@ -133,8 +133,8 @@ def _captured_rollout(runner, steps: int, num_envs: int, device: str) -> dict:
                 and not torch.equal(first, replay.actions)  # fresh noise every replay
             )
         return {"rollout_steps_per_s_captured_policy": rate, "captured_policy_matches_eager": matches}
-    except RuntimeError as exc:
-        return {"captured_policy_error": str(exc)[:2000]}
+    except Exception as exc:  # recorded, so that the size's other figures are still written
+        return {"captured_policy_error": f"{type(exc).__name__}: {exc}"[:2000]}
 
 
 def solver_sweep(num_envs: int, device: str, steps: int, terrain: str, settings: list[tuple[int, int]],
@@ -194,8 +194,8 @@ def _captured_learning(runner, iterations: int, device: str) -> dict:
             _sync(device)
             learn += time.perf_counter() - t0
         return {"learning_s_per_iteration_captured": learn / iterations, "update_captured": updater.captured}
-    except RuntimeError as exc:
-        return {"captured_update_error": str(exc)[:2000]}
+    except Exception as exc:
+        return {"captured_update_error": f"{type(exc).__name__}: {exc}"[:2000]}
 
 
 def project_kernel_names() -> set[str]:
@@ -314,17 +314,18 @@ def _main_sweep(args, device: str, results: dict) -> int:
 
 def format_table(results: dict) -> str:
     head = ("| terrain | envs | physics | env (graph) | env (eager) | env overhead | rollout | rollout (graph policy) | "
-            "train | collect s/it | learn s/it | peak GPU GiB |")
-    lines = [f"Device: {results['device']} ({results['date']})", "", head, "|" + "---|" * 12]
+            "train | collect s/it | learn s/it | learn s/it (graph) | peak GPU GiB |")
+    lines = [f"Device: {results['device']} ({results['date']})", "", head, "|" + "---|" * 13]
     for r in results["runs"]:
         captured = r.get("rollout_steps_per_s_captured_policy")
         memory = r.get("peak_gpu_memory_gib")
+        learn_graph = r.get("learning_s_per_iteration_captured")
         lines.append(
             f"| {r['terrain']} | {r['num_envs']} | {r['physics_steps_per_s']:,.0f} | {r['env_steps_per_s_graph']:,.0f} | "
             f"{r['env_steps_per_s_eager']:,.0f} | {100 * r['env_overhead_vs_physics']:.1f}% | "
             f"{r['rollout_steps_per_s']:,.0f} | {f'{captured:,.0f}' if captured else '-'} | {r['train_steps_per_s']:,.0f} | "
             f"{r['collection_s_per_iteration']:.3f} | {r['learning_s_per_iteration']:.3f} | "
-            f"{f'{memory:.1f}' if memory is not None else '-'} |"
+            f"{f'{learn_graph:.3f}' if learn_graph else '-'} | {f'{memory:.1f}' if memory is not None else '-'} |"
         )
     for r in results["runs"]:
         prof = r.get("profile")

@@ -19,7 +19,7 @@ def test_benchmark_on_cpu_writes_json_and_table(tmp_path, capsys):
     assert "Device: CPU" in table
     (row,) = [line for line in table.splitlines() if line.startswith("| plane | 2 |")]
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[7] == "-" and cells[-1] == "-"  # graph-captured policy and GPU memory: CUDA only
+    assert cells[7] == "-" and cells[-2] == "-" and cells[-1] == "-"  # graph-captured policy/update, GPU memory: CUDA only
 
 
 def test_profile_split_knows_the_env_layer_kernels():
