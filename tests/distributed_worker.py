@@ -40,7 +40,8 @@ def main(log_dir: str, result_path: str) -> None:
         }
         with open(result_path, "w") as f:
             json.dump(result, f)
-    distributed.close()
+        runner.writer.close()
+    distributed.exit(0)
 
 
 if __name__ == "__main__":

@@ -100,7 +100,9 @@ def main(argv: list[str] | None = None) -> int:
             distributed.close(synchronize=False)
         raise
     if distributed is not None:
-        distributed.close()
+        if runner.is_main:
+            runner.writer.close()
+        distributed.exit(0)  # does not return
     return 0
 
 

@@ -9,6 +9,7 @@ gloo on CPUs.
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
 
 import torch
@@ -58,6 +59,21 @@ class Distributed:
             if synchronize:
                 dist.barrier()
             dist.destroy_process_group()
+
+    def exit(self, code: int = 0):
+        """End this rank after every rank has arrived, without tearing the process group down.
+
+        With gloo a rank sometimes aborted after training had finished, while the process
+        group and interpreter were torn down ("terminate called without an active exception",
+        SIGABRT, about one two-rank CPU run in fifteen), so torchrun reported a failed job.
+        Here the ranks meet at a barrier, flush their output and leave with ``os._exit``; the
+        operating system closes the sockets. Write and close files before calling this.
+        """
+        if dist.is_initialized():
+            dist.barrier()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
 
 
 def from_environment(device: str) -> tuple[Distributed | None, str]:
