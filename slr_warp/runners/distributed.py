@@ -65,7 +65,7 @@ class Distributed:
 
         With gloo a rank sometimes aborted after training had finished, while the process
         group and interpreter were torn down ("terminate called without an active exception",
-        SIGABRT, about one two-rank CPU run in fifteen), so torchrun reported a failed job.
+        SIGABRT; twice in about 25 two-rank CPU runs), so torchrun reported a failed job.
         Here the ranks meet at a barrier, flush their output and leave with ``os._exit``; the
         operating system closes the sockets. Write and close files before calling this.
         """
