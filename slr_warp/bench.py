@@ -42,16 +42,20 @@ def _rate(fn, steps: int, num_envs: int, device: str) -> float:
     return steps * num_envs / (time.perf_counter() - t0)
 
 
-def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: str, algo: str,
-              profile: bool = False, captured_policy: bool = True) -> dict:
+def _landed_env(num_envs: int, device: str, terrain: str, algo: str):
+    """(cfg, env, zero actions) after 50 zero-action steps, so that every timing sees robots
+    standing on the ground with the same contact load."""
     cfg = train_config(algo, num_envs=num_envs, terrain=terrain)
     env = make_env(cfg, device)
-    out = {"num_envs": num_envs, "terrain": terrain, "algo": algo}
     zeros = torch.zeros(num_envs, env.num_actions, device=env.obs_t.device)
-    for _ in range(50):  # let the robots land, so that every timing sees the same contact load
+    for _ in range(50):
         env.step(zeros)
+    return cfg, env, zeros
 
-    # physics only: the solver substeps (and nothing else), captured
+
+def _physics_rate(env, steps: int) -> float:
+    """Env-steps/s of the solver substeps alone (``decimation`` per env step), captured as a graph
+    with the solver's current options."""
     with wp.ScopedDevice(env.device):
         def physics():
             for _ in range(env.cfg.decimation):
@@ -61,7 +65,14 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
         physics()
         with wp.ScopedCapture(device=env.device) as cap:
             physics()
-        out["physics_steps_per_s"] = _rate(lambda: wp.capture_launch(cap.graph), steps, num_envs, device)
+        return _rate(lambda: wp.capture_launch(cap.graph), steps, env.num_envs, env.device)
+
+
+def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: str, algo: str,
+              profile: bool = False, captured_policy: bool = True) -> dict:
+    cfg, env, zeros = _landed_env(num_envs, device, terrain, algo)
+    out = {"num_envs": num_envs, "terrain": terrain, "algo": algo}
+    out["physics_steps_per_s"] = _physics_rate(env, steps)
     out["env_steps_per_s_graph"] = _rate(lambda: env.step(zeros), steps, num_envs, device)
     with _eager(env):
         out["env_steps_per_s_eager"] = _rate(lambda: env.step(zeros), max(steps // 4, 2), num_envs, device)
@@ -146,36 +157,23 @@ def solver_sweep(num_envs: int, device: str, steps: int, terrain: str, settings:
     iterations the worlds took on the last substep (mean and max over worlds) and the share of
     worlds that stopped at the cap: whether a lower cap leaves the solution unconverged.
     """
-    cfg = train_config(algo, num_envs=num_envs, terrain=terrain)
-    env = make_env(cfg, device)
-    zeros = torch.zeros(num_envs, env.num_actions, device=env.obs_t.device)
-    for _ in range(50):
-        env.step(zeros)
+    _, env, _ = _landed_env(num_envs, device, terrain, algo)
     opt = env.solver.mjw_model.opt
     default = (opt.iterations, opt.ls_iterations)
     out = []
-    with wp.ScopedDevice(env.device):
-        def physics():
-            for _ in range(env.cfg.decimation):
-                env.solver.step(env.state_0, env.state_1, env.control, None, env.cfg.sim_dt)
-                env.state_0, env.state_1 = env.state_1, env.state_0
-
-        try:
-            for iterations, ls_iterations in settings:
-                opt.iterations, opt.ls_iterations = int(iterations), int(ls_iterations)
-                physics()
-                with wp.ScopedCapture(device=env.device) as cap:
-                    physics()
-                rate = _rate(lambda: wp.capture_launch(cap.graph), steps, num_envs, device)
-                niter = env.solver.mjw_data.solver_niter.numpy()
-                out.append({
-                    "num_envs": num_envs, "terrain": terrain, "iterations": int(iterations),
-                    "ls_iterations": int(ls_iterations), "physics_steps_per_s": rate,
-                    "solver_niter_mean": float(niter.mean()), "solver_niter_max": int(niter.max()),
-                    "share_at_cap": float((niter >= iterations).mean()),
-                })
-        finally:
-            opt.iterations, opt.ls_iterations = default
+    try:
+        for iterations, ls_iterations in settings:
+            opt.iterations, opt.ls_iterations = int(iterations), int(ls_iterations)
+            rate = _physics_rate(env, steps)
+            niter = env.solver.mjw_data.solver_niter.numpy()
+            out.append({
+                "num_envs": num_envs, "terrain": terrain, "iterations": int(iterations),
+                "ls_iterations": int(ls_iterations), "physics_steps_per_s": rate,
+                "solver_niter_mean": float(niter.mean()), "solver_niter_max": int(niter.max()),
+                "share_at_cap": float((niter >= iterations).mean()),
+            })
+    finally:
+        opt.iterations, opt.ls_iterations = default
     return out
 
 
@@ -274,11 +272,15 @@ def main(argv: list[str] | None = None) -> int:
         r = bench_one(n, device, args.steps, args.iterations, terrain, args.algo, args.profile, captured_policy=last)
         results["runs"].append(r)
         print(json.dumps(r), flush=True)
-        if args.json:  # after every size, so that a run cut short keeps what it measured
-            with open(args.json, "w") as f:
-                json.dump(results, f, indent=2)
+        _write_json(args.json, results)  # after every size, so that a run cut short keeps what it measured
     print(format_table(results))
     return 0
+
+
+def _write_json(path: str | None, results: dict) -> None:
+    if path:
+        with open(path, "w") as f:
+            json.dump(results, f, indent=2)
 
 
 def _parse_caps(items: list[str]) -> list[tuple[int, int]]:
@@ -300,9 +302,7 @@ def _main_sweep(args, device: str, results: dict) -> int:
     for terrain in args.terrain:
         for n in args.num_envs:
             results["solver_sweep"] += solver_sweep(n, device, args.steps, terrain, caps, args.algo)
-            if args.json:
-                with open(args.json, "w") as f:
-                    json.dump(results, f, indent=2)
+            _write_json(args.json, results)
     print(f"Device: {results['device']} ({results['date']})\n")
     print("| terrain | envs | iterations | ls_iterations | physics env-steps/s | solver iterations mean / max | worlds at cap |")
     print("|" + "---|" * 7)

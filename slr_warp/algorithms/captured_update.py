@@ -17,13 +17,12 @@ captured too), the same static-buffer path runs eagerly: the same arithmetic as
 
 from __future__ import annotations
 
-import gc
-
 import torch
 from torch import Tensor
 
 from slr_warp.algorithms.ppo import PPO
 from slr_warp.algorithms.storage import RolloutStorage
+from slr_warp.cuda_graph import capture
 
 
 class CapturedUpdate:
@@ -39,9 +38,8 @@ class CapturedUpdate:
 
     def __init__(self, ppo: PPO, storage: RolloutStorage, enabled: bool = True, warm_up: int = 3) -> None:
         self.ppo, self.storage = ppo, storage
-        self.size = storage.minibatch_size(ppo.cfg.num_mini_batches)
         device = storage.device
-        self.index = torch.zeros(self.size, dtype=torch.long, device=device)
+        self.index = torch.zeros(storage.minibatch_size(ppo.cfg.num_mini_batches), dtype=torch.long, device=device)
         self.adv_mean = torch.zeros((), device=device)
         self.adv_std = torch.ones((), device=device)
         self.sums: dict[str, Tensor] | None = None
@@ -71,25 +69,8 @@ class CapturedUpdate:
             self.sums[key].add_(value)
 
     def _capture(self) -> None:
-        device = self.index.device
-        stream = torch.cuda.current_stream(device)  # the env's (Warp's) stream
-        torch.cuda.synchronize(device)
         self.ppo.optimizer.zero_grad(set_to_none=True)  # backward allocates the gradients in the graph's pool
-        graph = torch.cuda.CUDAGraph()
-        gc_was_enabled = gc.isenabled()
-        gc.disable()  # a finaliser run mid-capture (a Warp array or graph freed) would invalidate it
-        try:
-            with torch.cuda.graph(graph, stream=stream, capture_error_mode="thread_local"):
-                self._step()
-        except RuntimeError as exc:
-            raise RuntimeError(
-                f"capturing the PPO minibatch step as a CUDA graph failed ({exc}); "
-                "set runner.capture_update = False to run the learning phase eagerly"
-            ) from exc
-        finally:
-            if gc_was_enabled:
-                gc.enable()
-        self.graph = graph
+        self.graph, _ = capture(self._step, self.index.device, "the PPO minibatch step", "runner.capture_update")
 
     def update(self, generator: torch.Generator | None = None) -> dict[str, float]:
         """All ``num_learning_epochs x num_mini_batches`` steps on the full storage, then clear it."""

@@ -9,10 +9,11 @@ can leave torch's CUDA generator unusable, so there is no silent eager fallback.
 
 from __future__ import annotations
 
-import gc
-from typing import Callable
+from collections.abc import Callable
 
 import torch
+
+from slr_warp.cuda_graph import capture
 
 
 class CapturedAct:
@@ -28,26 +29,9 @@ class CapturedAct:
         self.out = None
         if not enabled or device.type != "cuda":
             return
-        stream = torch.cuda.current_stream(device)  # the env's (Warp's) stream: same ordering
         for _ in range(warm_up):  # lazy initialisation (cuBLAS workspaces) must happen outside capture
             fn()
-        torch.cuda.synchronize(device)
-        graph = torch.cuda.CUDAGraph()
-        gc_was_enabled = gc.isenabled()
-        gc.disable()  # a finaliser run mid-capture (a Warp array or graph freed) would invalidate it
-        try:
-            # thread_local: CUDA calls of other threads (loggers) do not invalidate this capture
-            with torch.cuda.graph(graph, stream=stream, capture_error_mode="thread_local"):
-                out = fn()
-        except RuntimeError as exc:
-            raise RuntimeError(
-                f"capturing the rollout's policy step as a CUDA graph failed ({exc}); "
-                "set runner.capture_policy = False to run policy inference eagerly"
-            ) from exc
-        finally:
-            if gc_was_enabled:
-                gc.enable()
-        self.graph, self.out = graph, out
+        self.graph, self.out = capture(fn, device, "the rollout's policy step", "runner.capture_policy")
 
     @property
     def captured(self) -> bool:
