@@ -157,6 +157,10 @@ class SolverConfig:
     ls_iterations: int = 20
     integrator: str = "implicitfast"
     cone: str = "pyramidal"
+    # Contacts deeper than this many times the robot geom's bounding radius are clamped to that
+    # depth (MuJoCo-Warp's heightfield collision now and then reports metre-deep contacts that
+    # blow a world up; see kernels/contact_depth.py). 0 turns the clamp off.
+    contact_depth_limit: float = 1.0
 
 
 @dataclass
@@ -227,6 +231,8 @@ def validate(cfg: EnvConfig) -> None:
         raise ValueError("decimation must be even: the state double-buffer swaps once per substep")
     if cfg.observations.history_length < 1:
         raise ValueError("observations.history_length must be >= 1")
+    if not cfg.solver.contact_depth_limit >= 0.0:
+        raise ValueError(f"solver.contact_depth_limit must be >= 0 (0 turns the clamp off), got {cfg.solver.contact_depth_limit}")
     for name in ("lin_vel_x", "lin_vel_y", "ang_vel_yaw", "heading"):
         lo, hi = getattr(cfg.commands, name)
         if lo > hi:

@@ -17,6 +17,7 @@ import warp as wp
 import newton
 from mujoco_warp import OverflowType
 from slr_warp.envs import env_state
+from slr_warp.envs.contact_depth import ContactDepthLimit
 from slr_warp.envs.config import EnvConfig, validate
 from slr_warp.envs.device import resolve_device, share_stream_with_torch
 from slr_warp.envs.randomization import DomainRandomizer
@@ -90,6 +91,9 @@ class Go2Env:
             # warnings to buffer overflows (which drop contacts; see solver_usage()).
             opt = self.solver.mjw_model.opt
             opt.warn_overflow = int(opt.warn_overflow) & ~int(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS)
+            self.depth_limit = None
+            if s.contact_depth_limit > 0.0:
+                self.depth_limit = ContactDepthLimit(self.solver, s.contact_depth_limit, self.device)
             self.state_0 = self.model.state()
             self.state_1 = self.model.state()
             self.control = self.model.control()
@@ -552,6 +556,10 @@ class Go2Env:
             "contacts": float(d.nacon.numpy()[0]) / d.naconmax,
             "constraints": float(d.nefc.numpy().max()) / d.njmax,
         }
+
+    def clamped_contacts(self) -> int:
+        """Contacts whose depth was clamped (``SolverConfig.contact_depth_limit``) so far (host sync)."""
+        return 0 if self.depth_limit is None else int(self.depth_limit.clamped_count.numpy()[0])
 
     def diverged_worlds(self) -> int:
         """Number of world resets caused by non-finite or exploding state so far (host sync)."""

@@ -138,6 +138,7 @@ class OnPolicyRunner:
             if self.distributed is not None:
                 scalars["perf/total_env_steps_per_s"] = scalars["perf/env_steps_per_s"] * self.distributed.world_size
             scalars["train/diverged_worlds"] = float(self.env.diverged_count_t[0])
+            scalars["train/clamped_contacts"] = float(self.env.clamped_contacts())
             usage = self.env.solver_usage()
             scalars["perf/contact_buffer_use"] = usage["contacts"]
             scalars["perf/constraint_buffer_use"] = usage["constraints"]
