@@ -3,9 +3,10 @@
 MuJoCo-Warp collides geoms with a heightfield by running GJK/EPA against every triangular prism
 under the geom. Now and then (most often for the thigh boxes, also for foot spheres and calf
 capsules) this returns a contact far deeper than the geom is large: -0.9 m to -6 m, with a
-sideways normal, from a state that touched the ground by millimetres. The constraint solver then pushes the robot out of a metre-deep "penetration"
-in one 5 ms substep: base speeds of 20-240 m/s, joint speeds above 1000 rad/s, a diverged world
-(12 of 128 worlds within 300 steps of a trained policy on rough terrain, without the clamp).
+sideways normal, from a state that touched the ground by millimetres. The constraint solver then
+pushes the robot out of a metre-deep "penetration" in one 5 ms substep: base speeds of 20-240 m/s,
+joint speeds above 1000 rad/s, a diverged world (12 of 128 worlds within 300 steps of a trained
+policy on rough terrain, without the clamp).
 
 No real contact of a geom can be deeper than the geom's own extent, so each contact's depth is
 clamped to a per-geom limit (``max_depth``, a multiple of the robot geom's bounding radius):

@@ -3,6 +3,7 @@
 import dataclasses
 
 import numpy as np
+import pytest
 import torch
 import warp as wp
 
@@ -79,9 +80,5 @@ def test_deep_contacts_are_clamped_only_in_the_env_that_asks():
 
 def test_negative_limit_is_a_clear_error():
     cfg = dataclasses.replace(go2_env(num_envs=1), solver=dataclasses.replace(SolverConfig(), contact_depth_limit=-1.0))
-    try:
+    with pytest.raises(ValueError, match="contact_depth_limit"):
         Go2Env(cfg, device="cpu")
-    except ValueError as exc:
-        assert "contact_depth_limit" in str(exc)
-    else:
-        raise AssertionError("a negative contact_depth_limit was accepted")

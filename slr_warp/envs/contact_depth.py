@@ -28,7 +28,7 @@ _original_collision = None
 def _collision_with_depth_limit(m, d, *args, **kwargs):
     _original_collision(m, d, *args, **kwargs)
     limit = _limits.get(id(m))
-    if limit is not None and limit.model() is m:
+    if limit is not None:
         limit.apply(d)
 
 
@@ -53,11 +53,10 @@ class ContactDepthLimit:
         mj_model = solver.mj_model
         max_depth = np.asarray(mj_model.geom_rbound, dtype=np.float32) * np.float32(factor)
         max_depth[np.asarray(mj_model.geom_bodyid) == 0] = NO_LIMIT
-        self.factor = float(factor)
         self.max_depth = wp.array(max_depth, dtype=float, device=device)
         self.clamped_count = wp.zeros(1, dtype=int, device=device)
-        self.model = weakref.ref(solver.mjw_model)
         _install()
+        # the entry leaves with its model, before the model's id can be reused
         _limits[id(solver.mjw_model)] = self
         weakref.finalize(solver.mjw_model, _limits.pop, id(solver.mjw_model), None)
 
