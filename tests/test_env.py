@@ -122,6 +122,8 @@ def test_time_out_flags_and_auto_reset():
             assert not done.any()
     assert done.all() and info["time_out"].all() and not info["terminated"].any()
     assert torch.all(env.episode_step_t == 0)
+    ends = env.episode_end_reasons()
+    assert ends["time_out"].all() and not any(ends[k].any() for k in ("trunk_contact", "tilt", "diverged"))
 
 
 def test_trunk_contact_terminates():
@@ -140,6 +142,22 @@ def test_trunk_contact_terminates():
             break
         assert not done[1]
     assert terminated
+    ends = env.episode_end_reasons()
+    assert ends["trunk_contact"][0] and not (ends["tilt"][0] or ends["time_out"][0] or ends["diverged"][0])
+    assert not any(ends[k][1] for k in ends)
+
+
+def test_upside_down_world_without_trunk_termination_ends_by_tilt():
+    env = make_env(num_envs=2, termination=dataclasses.replace(go2_env().termination, base_contact=False))
+    env.reset()
+    q = env.state_0.joint_q.numpy().reshape(2, -1)
+    q[0, 2] = 0.12
+    q[0, 3:7] = [1.0, 0.0, 0.0, 0.0]  # 180 deg about x: tilt pi > max_tilt_rad
+    wp.copy(env.state_0.joint_q, wp.array(q.ravel(), dtype=float))
+    _, _, done, info = env.step(torch.zeros(2, 12))
+    ends = env.episode_end_reasons()
+    assert done[0] and info["terminated"][0] and not done[1]
+    assert ends["tilt"][0] and not (ends["trunk_contact"][0] or ends["time_out"][0] or ends["diverged"][0])
 
 
 def test_diverged_world_is_reset_and_counted():
@@ -151,6 +169,8 @@ def test_diverged_world_is_reset_and_counted():
     _, reward, done, info = env.step(torch.zeros(3, 12))
     assert done[1] and info["terminated"][1]
     assert env.diverged_worlds() == 1
+    ends = env.episode_end_reasons()
+    assert ends["diverged"][1] and not (ends["tilt"][1] or ends["trunk_contact"][1] or ends["time_out"][1])
     assert torch.isfinite(reward).all() and reward[1] == 0
     assert torch.isfinite(env.reward_terms_t).all() and torch.isfinite(env.episode_reward_means_t).all()
     for _ in range(5):

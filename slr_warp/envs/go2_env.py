@@ -59,6 +59,10 @@ def observation_scales(cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     return scales, noise
 
 
+END_REASONS: tuple[str, ...] = ("time_out", "trunk_contact", "tilt", "diverged")
+"""Why an episode ends, in the order of ``Go2Env.episode_end_reasons``."""
+
+
 class Go2Env:
     """N Go2 worlds in one Newton model; see the module docstring for the step."""
 
@@ -190,6 +194,8 @@ class Go2Env:
         self.done_t = t(self.done)
         self.time_out_t = t(self.time_out)
         self.terminated_t = t(self.terminated)
+        self.diverged_t = t(self.diverged)
+        self.trunk_contact_t = t(self.trunk_contact)
         self.episode_step_t = t(self.episode_step)
         self.commands_t = t(self.commands)
         self.commands_2d = wp.from_torch(self.commands_t)
@@ -555,6 +561,24 @@ class Go2Env:
         return {
             "contacts": float(d.nacon.numpy()[0]) / d.naconmax,
             "constraints": float(d.nefc.numpy().max()) / d.njmax,
+        }
+
+    def episode_end_reasons(self) -> dict[str, torch.Tensor]:
+        """Why each world's episode ended at the last step: (N,) bool masks, one true per ended world.
+
+        ``diverged`` (non-finite or exploding state), else ``trunk_contact`` (the trunk touched the
+        terrain, when ``termination.base_contact`` is on), else ``tilt`` (the base tilted past
+        ``termination.max_tilt_rad``), else ``time_out``. Computed on the device from the step's
+        flags, no host sync.
+        """
+        diverged = self.diverged_t != 0
+        terminated = (self.terminated_t != 0) & ~diverged
+        trunk = terminated & (self.trunk_contact_t != 0) if self.cfg.termination.base_contact else torch.zeros_like(diverged)
+        return {
+            "time_out": (self.time_out_t != 0) & (self.terminated_t == 0),
+            "trunk_contact": trunk,
+            "tilt": terminated & ~trunk,
+            "diverged": diverged,
         }
 
     def clamped_contacts(self) -> int:

@@ -10,6 +10,7 @@ from rich.console import Console
 
 from slr_warp.algorithms.captured_update import CapturedUpdate
 from slr_warp.algorithms.factory import build_algorithm_and_spec, build_storage
+from slr_warp.envs.go2_env import END_REASONS
 from slr_warp.envs.reward_config import REWARD_TERMS
 from slr_warp.runners import checkpoint as ckpt
 from slr_warp.runners.captured_act import CapturedAct
@@ -39,7 +40,7 @@ class OnPolicyRunner:
         if distributed is not None:
             distributed.broadcast_module(self.alg.policy)  # identical start on every rank
             self.alg.distributed = distributed
-        self.stats = EpisodeStats(env.num_envs, REWARD_TERMS, self.device)
+        self.stats = EpisodeStats(env.num_envs, REWARD_TERMS, self.device, end_reasons=END_REASONS)
         self.iteration = 0
         self._writer = None
         self._act = None  # the rollout's policy step, captured on first use where enabled
@@ -77,7 +78,8 @@ class OnPolicyRunner:
                 )
                 _, reward, done, info = env.step(step.actions)
                 storage.add_env_step(reward, done, info["time_out"], info["history"] if self.uses_history else None)
-                self.stats.update(reward, done, env.episode_reward_means_t, env.episode_reset_count_t)
+                self.stats.update(reward, done, env.episode_reward_means_t, env.episode_reset_count_t,
+                                  env.episode_end_reasons())
             self.alg.compute_returns(storage, env.obs_t, self._history(), spec.read_extras(env))
 
     def update(self) -> dict[str, float]:
