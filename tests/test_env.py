@@ -10,7 +10,7 @@ import warp as wp
 
 from slr_warp.envs.config import go2_env, go2_eval_env
 from slr_warp.envs.device import DeviceError, resolve_device
-from slr_warp.envs.go2_env import Go2Env
+from slr_warp.envs.go2_env import END_REASONS, Go2Env
 from slr_warp.robots import go2
 
 N = 4
@@ -156,6 +156,7 @@ def test_upside_down_world_without_trunk_termination_ends_by_tilt():
     wp.copy(env.state_0.joint_q, wp.array(q.ravel(), dtype=float))
     _, _, done, info = env.step(torch.zeros(2, 12))
     ends = env.episode_end_reasons()
+    assert tuple(ends) == END_REASONS
     assert done[0] and info["terminated"][0] and not done[1]
     assert ends["tilt"][0] and not (ends["trunk_contact"][0] or ends["time_out"][0] or ends["diverged"][0])
 
