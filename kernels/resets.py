@@ -12,6 +12,14 @@ import warp as wp
 from .random_streams import SITE_RESET, stream_seed
 
 
+END_REASONS: tuple[str, ...] = ("time_out", "trunk_contact", "tilt", "diverged")
+"""Why an episode ends; ``termination_kernel`` writes 1 + the index here into ``end_reason``."""
+END_TIME_OUT = wp.constant(1)
+END_TRUNK_CONTACT = wp.constant(2)
+END_TILT = wp.constant(3)
+END_DIVERGED = wp.constant(4)
+
+
 @wp.kernel
 def termination_kernel(
     joint_q: wp.array[float],
@@ -31,12 +39,15 @@ def termination_kernel(
     time_out: wp.array[wp.int32],
     diverged: wp.array[wp.int32],
     done: wp.array[wp.int32],
+    end_reason: wp.array[wp.int32],
     diverged_count: wp.array[int],
 ):
     """Advance the episode step and decide which worlds end now; launch dim num_envs.
 
     ``min_up_cos`` is cos(max tilt): the episode ends when ``-g_z`` of the projected gravity drops
-    below it. ``done = terminated or time_out or diverged``.
+    below it. ``done = terminated or time_out or diverged``. ``end_reason`` is 0 for a world that
+    goes on, else 1 + the index in ``END_REASONS`` of the first reason that holds, checked in the
+    order diverged, trunk contact, tilt, time-out.
     """
     env = wp.tid()
     step = episode_step[env] + 1
@@ -54,16 +65,21 @@ def termination_kernel(
         if not wp.isfinite(v) or wp.abs(v) > limit:
             bad = 1
     term = int(0)
-    if use_trunk_contact != 0 and trunk_contact[env] != 0:
-        term = 1
-    if -projected_gravity[env][2] < min_up_cos:
-        term = 1
+    reason = int(0)
     timeout = int(0)
     if step >= max_episode_steps:
         timeout = 1
+        reason = END_TIME_OUT
+    if -projected_gravity[env][2] < min_up_cos:
+        term = 1
+        reason = END_TILT
+    if use_trunk_contact != 0 and trunk_contact[env] != 0:
+        term = 1
+        reason = END_TRUNK_CONTACT
     if bad != 0:
         wp.atomic_add(diverged_count, 0, 1)
         term = 1
+        reason = END_DIVERGED
     terminated[env] = term
     time_out[env] = timeout
     diverged[env] = bad
@@ -71,6 +87,7 @@ def termination_kernel(
     if term != 0 or timeout != 0:
         d = 1
     done[env] = d
+    end_reason[env] = reason
 
 
 @wp.kernel

@@ -10,7 +10,8 @@ import warp as wp
 
 from slr_warp.envs.config import go2_env, go2_eval_env
 from slr_warp.envs.device import DeviceError, resolve_device
-from slr_warp.envs.go2_env import END_REASONS, Go2Env
+from slr_warp.envs.go2_env import Go2Env
+from slr_warp.kernels.resets import END_REASONS
 from slr_warp.robots import go2
 
 N = 4

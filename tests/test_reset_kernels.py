@@ -19,7 +19,7 @@ def standing(n):
 
 def terminate(joint_q, joint_qd, gravity, contact, steps, max_steps=10, use_contact=1):
     n = len(steps)
-    outs = [wp.array(np.array(steps, np.int32), dtype=wp.int32)] + [wp.zeros(n, dtype=wp.int32) for _ in range(4)]
+    outs = [wp.array(np.array(steps, np.int32), dtype=wp.int32)] + [wp.zeros(n, dtype=wp.int32) for _ in range(5)]
     count = wp.zeros(1, dtype=int)
     wp.launch(
         reset_k.termination_kernel, dim=n,
@@ -30,8 +30,8 @@ def terminate(joint_q, joint_qd, gravity, contact, steps, max_steps=10, use_cont
         ],
         outputs=outs + [count], device="cpu",
     )
-    step, term, timeout, diverged, done = (o.numpy() for o in outs)
-    return step, term, timeout, diverged, done, int(count.numpy()[0])
+    step, term, timeout, diverged, done, reason = (o.numpy() for o in outs)
+    return step, term, timeout, diverged, done, reason, int(count.numpy()[0])
 
 
 def test_terminations_time_outs_and_divergence():
@@ -46,20 +46,37 @@ def test_terminations_time_outs_and_divergence():
     qd[5, 8] = 2000.0
     contact = [0, 0, 1, 0, 0, 0]
     steps = [3, 3, 3, 9, 3, 3]
-    step, term, timeout, diverged, done, count = terminate(q, qd, g, contact, steps)
+    step, term, timeout, diverged, done, reason, count = terminate(q, qd, g, contact, steps)
     np.testing.assert_array_equal(step, [4, 4, 4, 10, 4, 4])
     np.testing.assert_array_equal(term, [0, 1, 1, 0, 1, 1])
     np.testing.assert_array_equal(timeout, [0, 0, 0, 1, 0, 0])
     np.testing.assert_array_equal(diverged, [0, 0, 0, 0, 1, 1])
     np.testing.assert_array_equal(done, [0, 1, 1, 1, 1, 1])
+    # 0 goes on, else 1 + the index in END_REASONS
+    assert reset_k.END_REASONS == ("time_out", "trunk_contact", "tilt", "diverged")
+    np.testing.assert_array_equal(reason, [0, 3, 2, 1, 4, 4])
     assert count == 2
+
+
+def test_end_reason_takes_the_first_of_diverged_trunk_tilt_time_out():
+    n = 4
+    q = standing(n)
+    qd = np.zeros((n, DOF), np.float32)
+    tilted = [math.sin(1.2), 0.0, -math.cos(1.2)]
+    g = np.array([tilted, tilted, tilted, [0.0, 0.0, -1.0]], np.float32)
+    qd[0, 8] = 2000.0  # env 0: diverged, on trunk contact, tilted, last step
+    contact = [1, 1, 0, 0]  # env 1: trunk contact, tilted, last step; env 2: tilted, last step
+    steps = [9, 9, 9, 9]  # env 3: last step only
+    *_, done, reason, _ = terminate(q, qd, g, contact, steps)
+    np.testing.assert_array_equal(done, [1, 1, 1, 1])
+    np.testing.assert_array_equal(reason, [4, 2, 3, 1])
 
 
 def test_trunk_contact_can_be_switched_off():
     q = standing(1)
-    *_, done, _ = terminate(q, np.zeros((1, DOF), np.float32), np.array([[0, 0, -1.0]], np.float32), [1], [0],
-                            use_contact=0)
-    assert done[0] == 0
+    *_, done, reason, _ = terminate(q, np.zeros((1, DOF), np.float32), np.array([[0, 0, -1.0]], np.float32), [1], [0],
+                                    use_contact=0)
+    assert done[0] == 0 and reason[0] == 0
 
 
 def run_reset(done, origin, counter=0, seed=1, factor=(0.5, 1.5)):

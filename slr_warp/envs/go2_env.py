@@ -29,6 +29,7 @@ from slr_warp.kernels import observations as obs_k
 from slr_warp.kernels import pd_control as pd_k
 from slr_warp.kernels import privileged as priv_k
 from slr_warp.kernels import resets as reset_k
+from slr_warp.kernels.resets import END_REASONS
 from slr_warp.kernels.rewards import RewardComputer
 from slr_warp.kernels.terrain_height import HeightGrid, HeightScan
 from slr_warp.robots import go2
@@ -57,10 +58,6 @@ def observation_scales(cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
         np.zeros(12),
     ]).astype(np.float32)
     return scales, noise
-
-
-END_REASONS: tuple[str, ...] = ("time_out", "trunk_contact", "tilt", "diverged")
-"""Why an episode ends, in the order of ``Go2Env.episode_end_reasons``."""
 
 
 class Go2Env:
@@ -180,6 +177,7 @@ class Go2Env:
         self.terminated = zeros(n, wp.int32)
         self.time_out = zeros(n, wp.int32)
         self.diverged = zeros(n, wp.int32)
+        self.end_reason = zeros(n, wp.int32)
         self.done = zeros(n, wp.int32)
         self.diverged_count = zeros(1, int)
         self.world_mask = zeros(n + 1, wp.bool)
@@ -194,8 +192,7 @@ class Go2Env:
         self.done_t = t(self.done)
         self.time_out_t = t(self.time_out)
         self.terminated_t = t(self.terminated)
-        self.diverged_t = t(self.diverged)
-        self.trunk_contact_t = t(self.trunk_contact)
+        self.end_reason_t = t(self.end_reason)
         self.episode_step_t = t(self.episode_step)
         self.commands_t = t(self.commands)
         self.commands_2d = wp.from_torch(self.commands_t)
@@ -267,7 +264,8 @@ class Go2Env:
                 self.projected_gravity, self.trunk_contact, int(t.base_contact), math.cos(t.max_tilt_rad),
                 t.max_joint_speed, t.max_base_speed, self.max_episode_steps,
             ],
-            outputs=[self.episode_step, self.terminated, self.time_out, self.diverged, self.done, self.diverged_count],
+            outputs=[self.episode_step, self.terminated, self.time_out, self.diverged, self.done, self.end_reason,
+                     self.diverged_count],
         )
 
     def _kinematics(self) -> None:
@@ -564,22 +562,15 @@ class Go2Env:
         }
 
     def episode_end_reasons(self) -> dict[str, torch.Tensor]:
-        """Why each world's episode ended at the last step: (N,) bool masks, one true per ended world.
+        """Why each world's episode ended at the last step: (N,) bool masks in ``END_REASONS``
+        order, one true per ended world.
 
         ``diverged`` (non-finite or exploding state), else ``trunk_contact`` (the trunk touched the
         terrain, when ``termination.base_contact`` is on), else ``tilt`` (the base tilted past
-        ``termination.max_tilt_rad``), else ``time_out``. Computed on the device from the step's
-        flags, no host sync.
+        ``termination.max_tilt_rad``), else ``time_out``, as the termination kernel decided them.
+        Views on the device, no host sync.
         """
-        diverged = self.diverged_t != 0
-        terminated = (self.terminated_t != 0) & ~diverged
-        trunk = terminated & (self.trunk_contact_t != 0) if self.cfg.termination.base_contact else torch.zeros_like(diverged)
-        return {
-            "time_out": (self.time_out_t != 0) & (self.terminated_t == 0),
-            "trunk_contact": trunk,
-            "tilt": terminated & ~trunk,
-            "diverged": diverged,
-        }
+        return {name: self.end_reason_t == code for code, name in enumerate(END_REASONS, start=1)}
 
     def clamped_contacts(self) -> int:
         """Contacts whose depth was clamped (``SolverConfig.contact_depth_limit``) so far (host sync)."""
