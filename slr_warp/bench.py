@@ -68,23 +68,34 @@ def _physics_rate(env, steps: int) -> float:
         return _rate(lambda: wp.capture_launch(cap.graph), steps, env.num_envs, env.device)
 
 
+def _record(out: dict, key: str, value) -> None:
+    """Store one figure and print it at once (stderr), so that a run cut short still shows it."""
+    out[key] = value
+    shown = f"{value:,.4g}" if isinstance(value, float) else value
+    print(f"  [{out['terrain']} {out['num_envs']}] {key}: {shown}", file=sys.stderr, flush=True)
+
+
 def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: str, algo: str,
               profile: bool = False, captured_policy: bool = True) -> dict:
+    t0 = time.perf_counter()
     cfg, env, zeros = _landed_env(num_envs, device, terrain, algo)
     out = {"num_envs": num_envs, "terrain": terrain, "algo": algo}
-    out["physics_steps_per_s"] = _physics_rate(env, steps)
-    out["env_steps_per_s_graph"] = _rate(lambda: env.step(zeros), steps, num_envs, device)
+    _record(out, "setup_s", time.perf_counter() - t0)  # building, kernel compilation, landing
+    _record(out, "physics_steps_per_s", _physics_rate(env, steps))
+    _record(out, "env_steps_per_s_graph", _rate(lambda: env.step(zeros), steps, num_envs, device))
     with _eager(env):
-        out["env_steps_per_s_eager"] = _rate(lambda: env.step(zeros), max(steps // 4, 2), num_envs, device)
+        _record(out, "env_steps_per_s_eager", _rate(lambda: env.step(zeros), max(steps // 4, 2), num_envs, device))
     if profile:
         try:
             out["profile"] = profile_step(env, 10)
+            if out["profile"]:
+                _record(out, "profile_ms_per_step", out["profile"]["ms_per_step"])
         except RuntimeError as exc:  # keep the throughput figures if CUDA activity timing is unavailable
             out["profile_error"] = str(exc)[:2000]
     out["env_overhead_vs_physics"] = out["physics_steps_per_s"] / out["env_steps_per_s_graph"] - 1.0
 
     runner = OnPolicyRunner(env, cfg, log_dir="/tmp/slr_bench")
-    out["rollout_steps_per_s"] = _rate(_rollout(env, runner.policy_step), steps, num_envs, device)
+    _record(out, "rollout_steps_per_s", _rate(_rollout(env, runner.policy_step), steps, num_envs, device))
     if device.startswith("cuda"):
         torch.cuda.reset_peak_memory_stats(device)
     collect, learn = 0.0, 0.0
@@ -101,9 +112,9 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
         collect += t1 - t0
         learn += time.perf_counter() - t1
     samples = iterations * runner.storage.num_steps * num_envs
-    out["train_steps_per_s"] = samples / (collect + learn)
-    out["collection_s_per_iteration"] = collect / iterations
-    out["learning_s_per_iteration"] = learn / iterations
+    _record(out, "train_steps_per_s", samples / (collect + learn))
+    _record(out, "collection_s_per_iteration", collect / iterations)
+    _record(out, "learning_s_per_iteration", learn / iterations)
     if device.startswith("cuda"):
         out["peak_gpu_memory_gib"] = torch.cuda.max_memory_allocated(device) / 2**30
         out["warp_mempool_gib"] = wp.get_mempool_used_mem_current(device) / 2**30
