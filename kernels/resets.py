@@ -14,10 +14,10 @@ from .random_streams import SITE_RESET, stream_seed
 
 END_REASONS: tuple[str, ...] = ("time_out", "trunk_contact", "tilt", "diverged")
 """Why an episode ends; ``termination_kernel`` writes 1 + the index here into ``end_reason``."""
-END_TIME_OUT = wp.constant(1)
-END_TRUNK_CONTACT = wp.constant(2)
-END_TILT = wp.constant(3)
-END_DIVERGED = wp.constant(4)
+END_TIME_OUT = wp.constant(END_REASONS.index("time_out") + 1)
+END_TRUNK_CONTACT = wp.constant(END_REASONS.index("trunk_contact") + 1)
+END_TILT = wp.constant(END_REASONS.index("tilt") + 1)
+END_DIVERGED = wp.constant(END_REASONS.index("diverged") + 1)
 
 
 @wp.kernel
