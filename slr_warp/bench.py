@@ -71,6 +71,10 @@ def _physics_rate(env, steps: int) -> float:
 def _record(out: dict, key: str, value) -> None:
     """Store one figure and print it at once (stderr), so that a run cut short still shows it."""
     out[key] = value
+    _show(out, key, value)
+
+
+def _show(out: dict, key: str, value) -> None:
     shown = f"{value:,.4g}" if isinstance(value, float) else value
     print(f"  [{out['terrain']} {out['num_envs']}] {key}: {shown}", file=sys.stderr, flush=True)
 
@@ -89,7 +93,7 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
         try:
             out["profile"] = profile_step(env, 10)
             if out["profile"]:
-                _record(out, "profile_ms_per_step", out["profile"]["ms_per_step"])
+                _show(out, "profile ms per step", out["profile"]["ms_per_step"])
         except RuntimeError as exc:  # keep the throughput figures if CUDA activity timing is unavailable
             out["profile_error"] = str(exc)[:2000]
     out["env_overhead_vs_physics"] = out["physics_steps_per_s"] / out["env_steps_per_s_graph"] - 1.0
