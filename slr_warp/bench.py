@@ -26,6 +26,9 @@ from slr_warp.runners.config import train_config
 from slr_warp.runners.on_policy_runner import OnPolicyRunner
 
 
+CAPTURED_CHOICES = ("both", "policy", "update", "none")
+
+
 def _sync(device: str) -> None:
     wp.synchronize_device(device)
     if device.startswith("cuda"):
@@ -80,7 +83,9 @@ def _show(out: dict, key: str, value) -> None:
 
 
 def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: str, algo: str,
-              profile: bool = False, captured_policy: bool = True) -> dict:
+              profile: bool = False, captured: str = "both") -> dict:
+    """Every figure of one (terrain, env count); ``captured`` picks the CUDA-graph timings to add
+    on CUDA: "policy", "update", "both" (policy first) or "none"."""
     t0 = time.perf_counter()
     cfg, env, zeros = _landed_env(num_envs, device, terrain, algo)
     out = {"num_envs": num_envs, "terrain": terrain, "algo": algo}
@@ -122,8 +127,11 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
     if device.startswith("cuda"):
         out["peak_gpu_memory_gib"] = torch.cuda.max_memory_allocated(device) / 2**30
         out["warp_mempool_gib"] = wp.get_mempool_used_mem_current(device) / 2**30
-        if captured_policy:  # last: a failed capture may leave torch's CUDA generator unusable
+        # last: a failed capture may leave torch's CUDA generator unusable, and then the other
+        # capture fails for that reason alone; "policy" / "update" time one of them on its own
+        if captured in ("policy", "both"):
             out.update(_captured_rollout(runner, steps, num_envs, device))
+        if captured in ("update", "both"):
             out.update(_captured_learning(runner, iterations, device))
     return out
 
@@ -272,6 +280,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--iterations", type=int, default=3, help="training iterations timed")
     p.add_argument("--json", default=None, help="write the results here")
     p.add_argument("--profile", action="store_true", help="also time every GPU kernel of an eager env step")
+    p.add_argument("--captured", choices=CAPTURED_CHOICES, default="both",
+                   help="CUDA graph timings on the last size: policy step, minibatch update, both or none")
     p.add_argument("--solver-sweep", nargs="+", default=None, metavar="IT,LS",
                    help="only time the physics for these solver caps, e.g. 10,20 4,10 2,6")
     args = p.parse_args(argv)
@@ -281,10 +291,11 @@ def main(argv: list[str] | None = None) -> int:
         return _main_sweep(args, device, results)
     sizes = [(terrain, n) for terrain in args.terrain for n in args.num_envs]
     for terrain, n in sizes:
-        # the graph-captured policy is timed once, on the last size: if its capture fails, torch's
-        # CUDA generator can stay unusable for the rest of the process
+        # the graph-captured policy and update are timed once, on the last size: if a capture
+        # fails, torch's CUDA generator can stay unusable for the rest of the process
         last = (terrain, n) == sizes[-1]
-        r = bench_one(n, device, args.steps, args.iterations, terrain, args.algo, args.profile, captured_policy=last)
+        r = bench_one(n, device, args.steps, args.iterations, terrain, args.algo, args.profile,
+                      captured=args.captured if last else "none")
         results["runs"].append(r)
         print(json.dumps(r), flush=True)
         _write_json(args.json, results)  # after every size, so that a run cut short keeps what it measured

@@ -49,3 +49,16 @@ def test_solver_sweep_restores_the_caps_and_reports_iterations(tmp_path, capsys)
     assert main(["--device", "cpu", "--num-envs", "2", "--steps", "2", "--solver-sweep", "3,6", "--json", str(out)]) == 0
     (row,) = json.loads(out.read_text())["solver_sweep"]
     assert (row["iterations"], row["ls_iterations"]) == (3, 6)
+
+
+def test_captured_timings_are_chosen_by_name(capsys):
+    import pytest
+
+    with pytest.raises(SystemExit):
+        main(["--device", "cpu", "--captured", "graph"])
+    assert "invalid choice: 'graph'" in capsys.readouterr().err
+    # on CPU nothing is captured, whichever is asked for: no captured figure and no error key
+    from slr_warp.bench import bench_one
+
+    run = bench_one(2, "cpu", 2, 1, "plane", "slr", captured="update")
+    assert not any(k.startswith(("captured", "learning_s_per_iteration_captured")) for k in run)
