@@ -86,6 +86,8 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
               profile: bool = False, captured: str = "both") -> dict:
     """Every figure of one (terrain, env count); ``captured`` picks the CUDA-graph timings to add
     on CUDA: "policy", "update", "both" (policy first) or "none"."""
+    if captured not in CAPTURED_CHOICES:
+        raise ValueError(f"captured={captured!r}: use one of {', '.join(CAPTURED_CHOICES)}")
     t0 = time.perf_counter()
     cfg, env, zeros = _landed_env(num_envs, device, terrain, algo)
     out = {"num_envs": num_envs, "terrain": terrain, "algo": algo}

@@ -60,5 +60,7 @@ def test_captured_timings_are_chosen_by_name(capsys):
     # on CPU nothing is captured, whichever is asked for: no captured figure and no error key
     from slr_warp.bench import bench_one
 
+    with pytest.raises(ValueError, match="use one of both, policy, update, none"):
+        bench_one(2, "cpu", 2, 1, "plane", "slr", captured="graph")
     run = bench_one(2, "cpu", 2, 1, "plane", "slr", captured="update")
     assert not any(k.startswith(("captured", "learning_s_per_iteration_captured")) for k in run)
