@@ -8,10 +8,12 @@ from slr_warp.bench import main
 def test_benchmark_on_cpu_writes_json_and_table(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert main(["--device", "cpu", "--num-envs", "2", "--terrain", "plane", "--steps", "3", "--iterations", "1",
-                 "--json", str(out)]) == 0
+                 "--captured", "update", "--json", str(out)]) == 0
     results = json.loads(out.read_text())
     assert results["device"].startswith("CPU")
     (run,) = results["runs"]
+    # on CPU nothing is captured, whichever is asked for: no captured figure and no error key
+    assert not any("captured" in k for k in run)
     for key in ("physics_steps_per_s", "env_steps_per_s_graph", "env_steps_per_s_eager", "rollout_steps_per_s",
                 "train_steps_per_s", "collection_s_per_iteration", "learning_s_per_iteration"):
         assert run[key] > 0, key
@@ -57,10 +59,7 @@ def test_captured_timings_are_chosen_by_name(capsys):
     with pytest.raises(SystemExit):
         main(["--device", "cpu", "--captured", "graph"])
     assert "invalid choice: 'graph'" in capsys.readouterr().err
-    # on CPU nothing is captured, whichever is asked for: no captured figure and no error key
     from slr_warp.bench import bench_one
 
     with pytest.raises(ValueError, match="use one of both, policy, update, none"):
         bench_one(2, "cpu", 2, 1, "plane", "slr", captured="graph")
-    run = bench_one(2, "cpu", 2, 1, "plane", "slr", captured="update")
-    assert not any(k.startswith(("captured", "learning_s_per_iteration_captured")) for k in run)
