@@ -47,6 +47,7 @@ def pd_torque_kernel(
     # outputs
     joint_f: wp.array[float],
     joint_torques: wp.array2d[float],
+    external_force_left: wp.array[wp.int32],
 ):
     """Clipped PD torque [N m] per actuated joint; launch dim (num_envs, joint_count).
 
@@ -55,8 +56,12 @@ def pd_torque_kernel(
     ``coord_offset`` (7 after a free joint) and ``dof_offset`` (6).
 
     System delay: during the first ``delay[env]`` substeps of a policy step (``substep`` counts
-    from 0) the previous step's targets still apply. The free joint's six entries of ``joint_f``
-    get the external trunk force [N, world frame, at the CoM] and zero torque.
+    from 0) the previous step's targets still apply.
+
+    External disturbance: while ``external_force_left[env]`` (physics substeps) is positive, the
+    free joint's entries of ``joint_f`` get the trunk force ``external_force[env]`` [N, world
+    frame, at the CoM] and the count drops by one; otherwise they are zero. The free joint never
+    gets a torque.
     """
     env, j = wp.tid()
     q = joint_q[env * coord_stride + coord_offset + j]
@@ -70,7 +75,11 @@ def pd_torque_kernel(
     joint_f[env * dof_stride + dof_offset + j] = tau
     joint_torques[env, j] = tau
     if j == 0:
-        f = external_force[env]
+        f = wp.vec3(0.0, 0.0, 0.0)
+        left = external_force_left[env]
+        if left > 0:
+            f = external_force[env]
+            external_force_left[env] = left - 1
         for k in range(3):
             joint_f[env * dof_stride + k] = f[k]
             joint_f[env * dof_stride + 3 + k] = 0.0

@@ -196,17 +196,21 @@ def perturbation_kernel(
     force_enabled: int,
     force_interval: int,
     force_range: wp.vec2,
+    force_substeps: int,
     seed: int,
     step_counter: wp.array[int],
     # outputs
     joint_qd: wp.array[float],
     external_force: wp.array[wp.vec3],
+    external_force_left: wp.array[wp.int32],
 ):
     """Velocity pushes and external trunk forces on their intervals; launch dim num_envs.
 
     Every ``push_interval`` policy steps of an episode the base gets a new planar velocity
-    uniform in +/- ``push_velocity_xy`` [m/s]. The external force [N, world frame, at the trunk
-    CoM] is redrawn at the start of an episode and every ``force_interval`` steps, and held.
+    uniform in +/- ``push_velocity_xy`` [m/s]. An external force [N, world frame, at the trunk
+    CoM], uniform in ``force_range`` per axis, is drawn at the start of an episode and every
+    ``force_interval`` steps; it acts for the next ``force_substeps`` physics substeps (the PD
+    kernel counts ``external_force_left`` down) and is then gone until the next draw.
     """
     env = wp.tid()
     step = episode_step[env]
@@ -216,7 +220,9 @@ def perturbation_kernel(
         joint_qd[env * dof_stride + 1] = wp.randf(rng, -push_velocity_xy, push_velocity_xy)
     if force_enabled == 0:
         external_force[env] = wp.vec3(0.0, 0.0, 0.0)
+        external_force_left[env] = 0
     elif step % force_interval == 0:
+        external_force_left[env] = force_substeps
         rng = wp.rand_init(stream_seed(seed, step_counter[0], SITE_FORCE), env)
         external_force[env] = wp.vec3(
             wp.randf(rng, force_range[0], force_range[1]),

@@ -34,12 +34,13 @@ def test_pd_torque_with_clipping_matches_numpy():
     joint_f = wp.full(N * DOF, 7.0, dtype=float, device="cpu")
     torques = wp.zeros((N, J), dtype=float, device="cpu")
     force = rng.uniform(-30, 30, (N, 3)).astype(np.float32)
+    left = wp.array(np.array([1, 0, 3], np.int32), dtype=wp.int32)
     wp.launch(
         pd_k.pd_torque_kernel, dim=(N, J),
         inputs=[wp.array(joint_q), wp.array(joint_qd), wp.array(targets), wp.zeros((N, J), dtype=float),
                 wp.zeros(N, dtype=wp.int32), 0, wp.array(force, dtype=wp.vec3)]
         + [wp.array(a, device="cpu") for a in (kp, kd, strength, limit)] + [COORD, 7, DOF, 6],
-        outputs=[joint_f, torques], device="cpu",
+        outputs=[joint_f, torques, left], device="cpu",
     )
     q = joint_q.reshape(N, COORD)[:, 7:]
     qd = joint_qd.reshape(N, DOF)[:, 6:]
@@ -49,9 +50,11 @@ def test_pd_torque_with_clipping_matches_numpy():
     np.testing.assert_allclose(torques.numpy(), expected, rtol=1e-5, atol=1e-5)
     f = joint_f.numpy().reshape(N, DOF)
     np.testing.assert_allclose(f[:, 6:], expected, rtol=1e-5, atol=1e-5)
-    # the free joint's entries carry the external force at the trunk and no torque
-    np.testing.assert_allclose(f[:, :3], force, rtol=1e-6)
+    # the free joint's entries carry the external force at the trunk while it still acts, and no torque
+    np.testing.assert_allclose(f[[0, 2], :3], force[[0, 2]], rtol=1e-6)
+    np.testing.assert_array_equal(f[1, :3], 0.0)
     np.testing.assert_array_equal(f[:, 3:6], 0.0)
+    np.testing.assert_array_equal(left.numpy(), [0, 0, 2])
 
 
 def test_pd_torque_hand_worked():
@@ -70,7 +73,7 @@ def test_pd_torque_hand_worked():
         inputs=[wp.array(joint_q), wp.array(joint_qd), wp.array(targets), wp.zeros((1, J), dtype=float),
                 wp.zeros(1, dtype=wp.int32), 0, wp.zeros(1, dtype=wp.vec3), wp.array(20 * ones),
                 wp.array(0.5 * ones), wp.array(1.2 * ones), wp.array(np.full(J, 100.0, np.float32)), COORD, 7, DOF, 6],
-        outputs=[joint_f, torques], device="cpu",
+        outputs=[joint_f, torques, wp.zeros(1, dtype=wp.int32)], device="cpu",
     )
     assert abs(torques.numpy()[0, 0] - 6.0) < 1e-5
 
@@ -91,10 +94,34 @@ def test_delay_holds_previous_targets_for_delay_substeps():
                     wp.array(delay, dtype=wp.int32), substep, wp.zeros(n, dtype=wp.vec3),
                     wp.array(np.ones((n, J), np.float32)), wp.zeros((n, J), dtype=float),
                     wp.array(np.ones((n, J), np.float32)), wp.array(np.full(J, 100.0, np.float32)), COORD, 7, DOF, 6],
-            outputs=[wp.zeros(n * DOF, dtype=float), torques], device="cpu",
+            outputs=[wp.zeros(n * DOF, dtype=float), torques, wp.zeros(n, dtype=wp.int32)], device="cpu",
         )
         applied.append(torques.numpy()[:, 0].copy())
     applied = np.array(applied)  # (substep, env)
     np.testing.assert_array_equal(applied[:, 0], [2, 2, 2, 2])
     np.testing.assert_array_equal(applied[:, 1], [-1, -1, 2, 2])
     np.testing.assert_array_equal(applied[:, 2], [-1, -1, -1, -1])
+
+
+def test_external_force_acts_for_its_substeps_then_stops():
+    # env 0: force for 1 substep, env 1: for 3, env 2: none; four substeps of one policy step
+    n = 3
+    force = np.array([[10.0, -20.0, 30.0]] * n, np.float32)
+    left = wp.array(np.array([1, 3, 0], np.int32), dtype=wp.int32)
+    seen = []
+    for substep in range(4):
+        joint_f = wp.zeros(n * DOF, dtype=float)
+        wp.launch(
+            pd_k.pd_torque_kernel, dim=(n, J),
+            inputs=[wp.zeros(n * COORD, dtype=float), wp.zeros(n * DOF, dtype=float), wp.zeros((n, J), dtype=float),
+                    wp.zeros((n, J), dtype=float), wp.zeros(n, dtype=wp.int32), substep, wp.array(force, dtype=wp.vec3),
+                    wp.array(np.ones((n, J), np.float32)), wp.zeros((n, J), dtype=float),
+                    wp.array(np.ones((n, J), np.float32)), wp.array(np.full(J, 100.0, np.float32)), COORD, 7, DOF, 6],
+            outputs=[joint_f, wp.zeros((n, J), dtype=float), left], device="cpu",
+        )
+        seen.append(joint_f.numpy().reshape(n, DOF)[:, 2].copy())
+    seen = np.array(seen)  # (substep, env): the z force
+    np.testing.assert_array_equal(seen[:, 0], [30, 0, 0, 0])
+    np.testing.assert_array_equal(seen[:, 1], [30, 30, 30, 0])
+    np.testing.assert_array_equal(seen[:, 2], [0, 0, 0, 0])
+    np.testing.assert_array_equal(left.numpy(), [0, 0, 0])

@@ -134,26 +134,50 @@ def test_heavier_payload_stands_lower():
     assert heights[3.0] < heights[0.0] - 0.005
 
 
-def perturb(step, push=1, force=1, counter=0, interval=5, n=64):
+def perturb(step, push=1, force=1, counter=0, interval=5, n=64, substeps=2):
     joint_qd = wp.zeros(n * 18, dtype=float)
     external = wp.array(np.full((n, 3), 99.0, np.float32), dtype=wp.vec3)
+    left = wp.array(np.full(n, 7, np.int32), dtype=wp.int32)
     wp.launch(dr_k.perturbation_kernel, dim=n,
               inputs=[wp.array(np.full(n, step, np.int32), dtype=wp.int32), 18, push, interval, 1.0, force, interval,
-                      wp.vec2(-30.0, 30.0), 3, wp.array([counter], dtype=int)],
-              outputs=[joint_qd, external])
-    return joint_qd.numpy().reshape(n, 18), external.numpy()
+                      wp.vec2(-30.0, 30.0), substeps, 3, wp.array([counter], dtype=int)],
+              outputs=[joint_qd, external, left])
+    return joint_qd.numpy().reshape(n, 18), external.numpy(), left.numpy()
 
 
 def test_pushes_and_forces_only_on_their_interval():
-    qd, f = perturb(step=5)
+    qd, f, left = perturb(step=5)
     assert covers(qd[:, :2].ravel(), -1.0, 1.0, frac=0.2) and np.all(qd[:, 2:] == 0)
-    assert covers(f.ravel(), -30.0, 30.0, frac=0.2)
-    qd, f = perturb(step=6)
-    assert np.all(qd == 0) and np.all(f == 99.0)  # not due: untouched, force held
-    qd, f = perturb(step=0)
-    assert np.all(qd == 0) and not np.any(f == 99.0)  # episode start: force drawn, no push
-    qd, f = perturb(step=5, push=0, force=0)
-    assert np.all(qd == 0) and np.all(f == 0.0)
+    assert covers(f.ravel(), -30.0, 30.0, frac=0.2) and np.all(left == 2)  # drawn: acts for 2 substeps
+    qd, f, left = perturb(step=6)
+    assert np.all(qd == 0) and np.all(f == 99.0) and np.all(left == 7)  # not due: untouched
+    qd, f, left = perturb(step=0)
+    assert np.all(qd == 0) and not np.any(f == 99.0) and np.all(left == 2)  # episode start: drawn, no push
+    qd, f, left = perturb(step=5, push=0, force=0)
+    assert np.all(qd == 0) and np.all(f == 0.0) and np.all(left == 0)
+
+
+def test_env_applies_the_disturbance_for_one_physics_step_every_interval():
+    # paper-default interval 0.16 s = 8 policy steps, duration one 5 ms physics step
+    r = dataclasses.replace(no_randomization(), external_force=True)
+    env = build(num_envs=4, randomization=r)
+    env.reset()
+    lefts, forces = [], []
+    for _ in range(17):
+        env.step(torch.zeros(4, 12))
+        lefts.append(env.randomizer.external_force_left.numpy().copy())
+        forces.append(env.randomizer.external_force.numpy().copy())
+    steps = env.episode_step.numpy()
+    assert np.all(steps == 17), "no env may have been reset in this test"
+    lefts, forces = np.array(lefts), np.array(forces)
+    # after step k (episode_step k + 1) a force is drawn when k + 1 is a multiple of 8
+    drawn = [k for k in range(17) if (k + 1) % 8 == 0]
+    assert drawn == [7, 15]
+    for k in range(17):
+        assert np.all(lefts[k] == (1 if k in drawn else 0)), k
+    assert not np.allclose(forces[7], forces[15]) and np.all(np.abs(forces) <= 30.0)
+    # the one substep after a draw uses it up
+    assert np.all(lefts[8] == 0)
 
 
 def test_evaluation_config_turns_everything_off_and_keeps_the_layout():

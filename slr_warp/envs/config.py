@@ -127,9 +127,15 @@ class RandomizationConfig:
     # System delay in physics steps (paper: [0, 3 dt]); the applied target lags by that many substeps.
     delay: bool = True
     delay_steps: tuple[int, int] = (0, 3)
+    # A trunk force uniform in the range per axis [N], drawn every interval and acting for the
+    # duration after each draw. The paper gives only the range; the interval (8 policy steps) and
+    # duration (one physics step) are the released code's legged_gym-family disturbance, whose
+    # force tensor lasts for the single simulation step after it is set. A force held for seconds
+    # (up to 52 N sideways on a 15 kg robot, with friction down to 0.2) is a far harder task.
     external_force: bool = True
     external_force_range: tuple[float, float] = (-30.0, 30.0)
-    external_force_interval_s: float = 5.0
+    external_force_interval_s: float = 0.16
+    external_force_duration_s: float = 0.005
     push: bool = True
     push_interval_s: float = 15.0
     push_velocity_xy: float = 1.0
@@ -247,5 +253,10 @@ def validate(cfg: EnvConfig) -> None:
             raise ValueError(f"randomization.{f.name} range {value} has min > max")
     if r.delay_steps[0] < 0 or r.delay_steps[1] > cfg.decimation:
         raise ValueError(f"randomization.delay_steps {r.delay_steps} must lie in [0, decimation={cfg.decimation}]")
+    if not 0.0 < r.external_force_duration_s <= max(r.external_force_interval_s, cfg.sim_dt):
+        raise ValueError(
+            f"randomization.external_force_duration_s {r.external_force_duration_s} must be > 0 and at most "
+            f"external_force_interval_s ({r.external_force_interval_s}); it is rounded to whole physics steps "
+            f"of {cfg.sim_dt} s")
     if r.friction_range[0] < 0.0 or r.restitution_range[0] < 0.0 or r.restitution_range[1] > 1.0:
         raise ValueError("randomization: friction must be >= 0 and restitution within [0, 1]")

@@ -33,6 +33,7 @@ def carried_arrays(env) -> dict[str, wp.array]:
         "joint_targets_prev": env.joint_targets_prev,
         "delay": env.randomizer.delay,
         "external_force": env.randomizer.external_force,
+        "external_force_left": env.randomizer.external_force_left,
         "friction": env.randomizer.friction,
         "restitution": env.randomizer.restitution,
         "payload": env.randomizer.payload,

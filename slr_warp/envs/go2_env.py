@@ -227,7 +227,7 @@ class Go2Env:
                     self.randomizer.delay, substep, self.randomizer.external_force, self.kp, self.kd,
                     self.motor_strength, self.effort_limit, lay.coord_stride, 7, lay.dof_stride, 6,
                 ],
-                outputs=[self.control.joint_f, self.joint_torques],
+                outputs=[self.control.joint_f, self.joint_torques, self.randomizer.external_force_left],
             )
             self.solver.step(self.state_0, self.state_1, self.control, None, cfg.sim_dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
@@ -473,6 +473,7 @@ class Go2Env:
             self.actions, self.actions_prev, self.actions_prev2, self.joint_vel, self.joint_vel_prev,
             self.commands, self.heading_target, self.episode_step, self.step_counter, self.diverged_count,
             self.reward_computer.episode_sums, self.joint_targets_prev, self.randomizer.external_force,
+            self.randomizer.external_force_left,
         ):
             array.zero_()
         self.solver.reset(self.state_0, flags=0)

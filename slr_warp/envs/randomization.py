@@ -43,6 +43,8 @@ class DomainRandomizer:
         self.com_offset = wp.zeros(n, dtype=wp.vec3, device=device)
         self.delay = wp.zeros(n, dtype=wp.int32, device=device)
         self.external_force = wp.zeros(n, dtype=wp.vec3, device=device)
+        # physics substeps the current external force still acts for (counted down by the PD kernel)
+        self.external_force_left = wp.zeros(n, dtype=wp.int32, device=device)
         self._ground_shapes = np.nonzero(model.shape_world.numpy() < 0)[0]
 
     @property
@@ -118,14 +120,15 @@ class DomainRandomizer:
     def perturb(self, episode_step: wp.array, joint_qd: wp.array, step_counter: wp.array) -> None:
         """Velocity pushes and external forces on their intervals (captured in the step)."""
         r, dt = self.r, self.cfg.policy_dt
+        force_substeps = max(1, round(r.external_force_duration_s / self.cfg.sim_dt))
         wp.launch(
             dr_k.perturbation_kernel,
             dim=self.num_envs,
             inputs=[
                 episode_step, self.layout.dof_stride, int(r.push), max(1, math.ceil(r.push_interval_s / dt)),
-                r.push_velocity_xy, int(r.external_force), max(1, math.ceil(r.external_force_interval_s / dt)),
-                wp.vec2(*r.external_force_range), self.cfg.seed, step_counter,
+                r.push_velocity_xy, int(r.external_force), max(1, round(r.external_force_interval_s / dt)),
+                wp.vec2(*r.external_force_range), force_substeps, self.cfg.seed, step_counter,
             ],
-            outputs=[joint_qd, self.external_force],
+            outputs=[joint_qd, self.external_force, self.external_force_left],
             device=self.device,
         )
