@@ -128,7 +128,8 @@ def test_time_out_flags_and_auto_reset():
 
 
 def test_trunk_contact_terminates():
-    env = make_env(num_envs=2, termination=dataclasses.replace(go2_env().termination, max_tilt_rad=math.pi))
+    env = make_env(num_envs=2, termination=dataclasses.replace(go2_env().termination, base_contact=True,
+                                                               max_tilt_rad=math.pi))
     env.reset()
     # put world 0 upside down just above the ground: its trunk lands on the terrain
     q = env.state_0.joint_q.numpy().reshape(2, -1)

@@ -62,12 +62,16 @@ class TerminationConfig:
     """When an episode ends early.
 
     ``base_contact``: a contact of the trunk (base or head geometry) with the terrain ends it.
+    Off by default, as in the released code: a robot that sits down may get up again (at 512 envs
+    on rough terrain this gave 484- instead of 308-step episodes and 0.09 instead of 0.064
+    tracking by iteration 100). Evaluation turns it on (``go2_eval_env``): there a trunk contact
+    is a fall.
     ``max_tilt_rad``: a base tilt (angle between body z and world z) above this ends it.
     Worlds with non-finite state or joint speeds above ``max_joint_speed`` (rad/s) are treated as
     diverged: they are reset and counted, never allowed to stop a run.
     """
 
-    base_contact: bool = True
+    base_contact: bool = False
     max_tilt_rad: float = 1.0
     max_joint_speed: float = 1000.0
     max_base_speed: float = 100.0
@@ -211,7 +215,7 @@ def go2_env(num_envs: int = 4096, seed: int = 1) -> EnvConfig:
 
 def go2_eval_env(cfg: EnvConfig) -> EnvConfig:
     """An evaluation copy of ``cfg``: no observation noise, no domain randomisation, no pushes or
-    external forces, no initial-pose randomisation.
+    external forces, no initial-pose randomisation; a trunk contact ends an episode (a fall).
 
     The observation layout is the same as in training (the encoder's input contract).
     """
@@ -223,6 +227,7 @@ def go2_eval_env(cfg: EnvConfig) -> EnvConfig:
             cfg.init_state, joint_pos_factor=(1.0, 1.0), xy_offset=0.0, base_lin_vel=0.0, base_ang_vel=0.0,
             randomize_yaw=False,
         ),
+        termination=dataclasses.replace(cfg.termination, base_contact=True),
     )
     return out
 
