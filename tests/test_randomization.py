@@ -188,7 +188,8 @@ def test_evaluation_config_turns_everything_off_and_keeps_the_layout():
     assert not any(getattr(ev.randomization, name) for name in flags)
     assert not ev.observations.add_noise and train.observations.add_noise
     assert ev.init_state.joint_pos_factor == (1.0, 1.0)
-    assert ev.termination.base_contact and not train.termination.base_contact  # a fall in evaluation
+    no_trunk = dataclasses.replace(train, termination=dataclasses.replace(train.termination, base_contact=False))
+    assert go2_eval_env(no_trunk).termination.base_contact  # in evaluation a trunk contact is a fall
     assert ev.init_state.base_lin_vel == 0.0 and ev.init_state.base_ang_vel == 0.0
     np.testing.assert_array_equal(observation_scales(train)[0], observation_scales(ev)[0])
     assert ev.observations.history_length == train.observations.history_length

@@ -62,16 +62,16 @@ class TerminationConfig:
     """When an episode ends early.
 
     ``base_contact``: a contact of the trunk (base or head geometry) with the terrain ends it.
-    Off by default, as in the released code: a robot that sits down may get up again (at 512 envs
-    on rough terrain this gave 484- instead of 308-step episodes and 0.09 instead of 0.064
-    tracking by iteration 100). Evaluation turns it on (``go2_eval_env``): there a trunk contact
-    is a fall.
+    On by default although the released code has no such termination: without it (512 envs,
+    rough terrain) episodes were longer by iteration 100, but by iteration 400 the robots lay on
+    their bellies (base 0.09 m above the terrain): under the only-positive clip lying down costs
+    nothing. Evaluation always counts a trunk contact as a fall (``go2_eval_env``).
     ``max_tilt_rad``: a base tilt (angle between body z and world z) above this ends it.
     Worlds with non-finite state or joint speeds above ``max_joint_speed`` (rad/s) are treated as
     diverged: they are reset and counted, never allowed to stop a run.
     """
 
-    base_contact: bool = False
+    base_contact: bool = True
     max_tilt_rad: float = 1.0
     max_joint_speed: float = 1000.0
     max_base_speed: float = 100.0
