@@ -205,3 +205,7 @@ def test_bad_randomization_ranges_are_rejected():
         RandomizationConfig(), delay_steps=(0, 9)))
     with pytest.raises(ValueError, match="delay_steps"):
         Go2Env(bad, "cpu")
+    bad = dataclasses.replace(go2_env(num_envs=2), randomization=dataclasses.replace(
+        RandomizationConfig(), external_force_duration_s=0.5))  # longer than its 0.16 s interval
+    with pytest.raises(ValueError, match="external_force_duration_s"):
+        Go2Env(bad, "cpu")
