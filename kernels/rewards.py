@@ -277,6 +277,7 @@ class RewardComputer:
         episode_term_means (K,)   float32  written by reset_episode_sums(): mean episode sum of the
                                            reset envs divided by the episode length [1/s]
         reset_count        (1,)   int32    number of envs in the last reset_episode_sums() mask
+        term_totals        (K,)   float32  their summed episode sums per term
     """
 
     term_names = REWARD_TERMS
@@ -294,7 +295,7 @@ class RewardComputer:
         self.episode_sums = wp.zeros((self.num_envs, k), dtype=float, device=self.device)
         self.episode_term_means = wp.zeros(k, dtype=float, device=self.device)
         self.reset_count = wp.zeros(1, dtype=wp.int32, device=self.device)
-        self._term_totals = wp.zeros(k, dtype=float, device=self.device)
+        self.term_totals = wp.zeros(k, dtype=float, device=self.device)
 
     def set_weights(self, config: RewardConfig) -> None:
         """Copy new weights (e.g. a curriculum) into the device buffer without reallocating."""
@@ -381,19 +382,19 @@ class RewardComputer:
             raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {reset_mask.shape}")
         if episode_length_s <= 0.0:
             raise ValueError(f"episode_length_s must be > 0, got {episode_length_s}")
-        self._term_totals.zero_()
+        self.term_totals.zero_()
         self.reset_count.zero_()
         wp.launch(
             collect_and_reset_episode_sums,
             dim=(self.num_envs, len(REWARD_TERMS)),
             inputs=[reset_mask],
-            outputs=[self.episode_sums, self._term_totals, self.reset_count],
+            outputs=[self.episode_sums, self.term_totals, self.reset_count],
             device=self.device,
         )
         wp.launch(
             episode_term_means,
             dim=len(REWARD_TERMS),
-            inputs=[self._term_totals, self.reset_count, float(episode_length_s)],
+            inputs=[self.term_totals, self.reset_count, float(episode_length_s)],
             outputs=[self.episode_term_means],
             device=self.device,
         )

@@ -17,7 +17,8 @@ def launch(quat, step, commands, heading, heading_mode=0, counter=0, seed=5, min
         cmd_k.command_kernel, dim=len(step),
         inputs=[
             wp.array(quat, dtype=wp.quat), wp.array(step, dtype=wp.int32), interval,
-            wp.vec2(-1.0, 1.0), wp.vec2(-0.5, 0.25), wp.vec2(-2.0, 2.0), wp.vec2(-math.pi, math.pi),
+            wp.array([wp.vec2(-1.0, 1.0), wp.vec2(-0.5, 0.25)], dtype=wp.vec2), wp.vec2(-2.0, 2.0),
+            wp.vec2(-math.pi, math.pi),
             heading_mode, 0.5, 1.0, min_norm, seed, wp.array([counter], dtype=int),
             wp.array(mask, dtype=wp.int32), only,
         ],
@@ -89,3 +90,57 @@ def test_only_masked_envs_are_touched():
                     mask=np.array([0, 1, 0, 0], np.int32), only=1)
     np.testing.assert_array_equal(cmd[[0, 2, 3]], 9.0)
     assert np.all(cmd[1, :2] != 9.0)
+
+
+
+def curriculum(ranges, totals, count, counter, tally=(0.0, 0.0), interval=1000, index=1, length_s=20.0,
+               threshold=0.8, step=0.1, max_x=(-1.0, 1.5), max_y=(-1.0, 1.0)):
+    """Run the curriculum kernel once on (2, 2) ``ranges``; returns (new ranges, new tally)."""
+    out = wp.array(np.asarray(ranges, np.float32), dtype=wp.vec2, device="cpu")
+    tally = wp.array(np.asarray(tally, np.float32), dtype=float, device="cpu")
+    wp.launch(
+        cmd_k.command_curriculum_kernel, dim=1,
+        inputs=[
+            wp.array(np.asarray(totals, np.float32), dtype=float), wp.array([count], dtype=wp.int32),
+            wp.array([counter], dtype=int), interval, index, length_s, threshold, step, wp.vec2(*max_x),
+            wp.vec2(*max_y),
+        ],
+        outputs=[tally, out], device="cpu",
+    )
+    return out.numpy(), tally.numpy()
+
+
+START = [[-0.5, 0.5], [-0.5, 0.5]]
+WIDER = [[-0.6, 0.6], [-0.6, 0.6]]
+
+
+def test_curriculum_widens_every_bound_by_one_step_when_tracking_is_good():
+    # 3 episodes of 20 s summing 3 * 16.2 of term 1: 0.81 per second of episode > 0.8
+    got, tally = curriculum(START, [0.0, 3 * 16.2, 0.0], count=3, counter=999)
+    np.testing.assert_allclose(got, WIDER, atol=1e-6)
+    np.testing.assert_array_equal(tally, [0.0, 0.0])  # a check starts the tally again
+
+
+def test_curriculum_tallies_between_checks_and_judges_the_whole_interval():
+    # not a check step: the finished episodes are added up, the ranges stay
+    got, tally = curriculum(START, [5.0, 2 * 17.0, 5.0], count=2, counter=500, tally=(10.0, 1.0))
+    np.testing.assert_array_equal(got, START)
+    np.testing.assert_allclose(tally, [44.0, 3.0])
+    # check step: two of the three episodes (17 / 20 = 0.85) would pass alone, but the first (10 / 20 = 0.5)
+    # pulls the mean to 44 / (3 * 20) = 0.73 <= 0.8
+    got, tally = curriculum(START, [0.0, 0.0, 0.0], count=0, counter=999, tally=(44.0, 3.0))
+    np.testing.assert_array_equal(got, START)
+    np.testing.assert_array_equal(tally, [0.0, 0.0])
+    # nobody finished since the last check: nothing to judge
+    got, _ = curriculum(START, [0.0, 0.0, 0.0], count=0, counter=1999)
+    np.testing.assert_array_equal(got, START)
+    # exactly at the threshold is not enough; other terms do not count
+    got, _ = curriculum(START, [99.0, 16.0, 99.0], count=1, counter=1999)
+    np.testing.assert_array_equal(got, START)
+    got, _ = curriculum(START, [0.0, 17.0, 0.0], count=1, counter=2999)
+    np.testing.assert_allclose(got, WIDER, atol=1e-6)
+
+
+def test_curriculum_stops_at_each_limit():
+    got, _ = curriculum([[-0.95, 1.45], [-1.0, 0.2]], [0.0, 20.0, 0.0], count=1, counter=999)
+    np.testing.assert_allclose(got, [[-1.0, 1.5], [-1.0, 0.3]], atol=1e-6)

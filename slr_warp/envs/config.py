@@ -20,11 +20,20 @@ class CommandConfig:
 
     Ranges are (min, max) in m/s and rad/s. In heading mode a heading is sampled instead of a yaw
     rate and the yaw-rate command follows ``clip(heading_gain * wrap(heading - yaw), -1, 1)``.
+
+    With ``curriculum`` on, ``lin_vel_x`` / ``lin_vel_y`` are the starting ranges (the released
+    code's [-0.5, 0.5]): once per episode length, if the envs finishing at that step earned more
+    than ``curriculum_threshold`` of the maximum linear-velocity tracking reward, every bound moves
+    out by ``curriculum_step``, up to ``curriculum_max_lin_vel_x`` / ``_y`` (released code: 1.5
+    forward, 1.0 backward, 1.0 sideways). Under the only-positive reward clip this start matters:
+    standing still earns about 0.56 of the tracking reward for commands in [-0.5, 0.5]^2 and
+    0.20 for [-1, 1]^2, where the exploration noise's action-rate and smoothness penalties zero
+    most steps' reward.
     """
 
     resample_time_s: float = 10.0
-    lin_vel_x: tuple[float, float] = (-1.0, 1.0)
-    lin_vel_y: tuple[float, float] = (-1.0, 1.0)
+    lin_vel_x: tuple[float, float] = (-0.5, 0.5)
+    lin_vel_y: tuple[float, float] = (-0.5, 0.5)
     ang_vel_yaw: tuple[float, float] = (-1.0, 1.0)
     heading: tuple[float, float] = (-math.pi, math.pi)
     heading_mode: bool = True
@@ -32,6 +41,11 @@ class CommandConfig:
     yaw_rate_limit: float = 1.0
     # Planar commands with a norm below this are set to zero (standing still is a task too).
     min_lin_vel_norm: float = 0.2
+    curriculum: bool = True
+    curriculum_max_lin_vel_x: tuple[float, float] = (-1.0, 1.5)
+    curriculum_max_lin_vel_y: tuple[float, float] = (-1.0, 1.0)
+    curriculum_step: float = 0.1
+    curriculum_threshold: float = 0.8
 
 
 @dataclass
@@ -228,6 +242,7 @@ def go2_eval_env(cfg: EnvConfig) -> EnvConfig:
             randomize_yaw=False,
         ),
         termination=dataclasses.replace(cfg.termination, base_contact=True),
+        commands=dataclasses.replace(cfg.commands, curriculum=False),
     )
     return out
 
@@ -248,6 +263,19 @@ def validate(cfg: EnvConfig) -> None:
         lo, hi = getattr(cfg.commands, name)
         if lo > hi:
             raise ValueError(f"commands.{name} range ({lo}, {hi}) has min > max")
+    c = cfg.commands
+    if c.curriculum:
+        for name in ("lin_vel_x", "lin_vel_y"):
+            lo, hi = getattr(c, name)
+            top_lo, top_hi = getattr(c, f"curriculum_max_{name}")
+            if not (top_lo <= min(lo, 0.0) and max(hi, 0.0) <= top_hi):
+                raise ValueError(
+                    f"commands.curriculum_max_{name} ({top_lo}, {top_hi}) must contain zero and the starting "
+                    f"range commands.{name} ({lo}, {hi}); widen it or set commands.curriculum = False")
+        if not c.curriculum_step > 0.0 or not 0.0 < c.curriculum_threshold <= 1.0:
+            raise ValueError(
+                f"commands.curriculum_step ({c.curriculum_step}) must be > 0 and commands.curriculum_threshold "
+                f"({c.curriculum_threshold}) within (0, 1]")
     lo, hi = cfg.init_state.joint_pos_factor
     if lo > hi or lo < 0.0:
         raise ValueError(f"init_state.joint_pos_factor ({lo}, {hi}) must satisfy 0 <= min <= max")

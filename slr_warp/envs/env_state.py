@@ -20,6 +20,8 @@ def carried_arrays(env) -> dict[str, wp.array]:
         "joint_vel": env.joint_vel,
         "commands": env.commands,
         "heading_target": env.heading_target,
+        "command_ranges": env.command_curriculum.ranges,
+        "command_curriculum_tally": env.command_curriculum.tally,
         "episode_step": env.episode_step,
         "step_counter": env.step_counter,
         "diverged_count": env.diverged_count,

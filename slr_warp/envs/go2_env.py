@@ -18,6 +18,7 @@ import newton
 from mujoco_warp import OverflowType
 from slr_warp.envs import env_state
 from slr_warp.envs.contact_depth import ContactDepthLimit
+from slr_warp.envs.command_curriculum import CommandCurriculum
 from slr_warp.envs.config import EnvConfig, validate
 from slr_warp.envs.device import resolve_device, share_stream_with_torch
 from slr_warp.envs.randomization import DomainRandomizer
@@ -171,6 +172,9 @@ class Go2Env:
         self.history = zeros((n, self.history_length, OBS_DIM))
         self.reward_computer = RewardComputer(cfg.rewards, n, device=d)
         self.reward = self.reward_computer.reward
+        self.command_curriculum = CommandCurriculum(
+            cfg.commands, cfg.max_episode_steps, cfg.episode_length_s, cfg.rewards.tracking_lin_vel, device=d
+        )
 
         self.episode_step = zeros(n, wp.int32)
         self.trunk_contact = zeros(n, wp.int32)
@@ -336,6 +340,7 @@ class Go2Env:
             outputs=[rc.reward, rc.term_values, rc.episode_sums],
         )
         rc.reset_episode_sums(self.done, self.cfg.episode_length_s)
+        self.command_curriculum.update(rc.term_totals, rc.reset_count, self.step_counter)
 
     def _reset_done(self, shift_actions: bool, curriculum: bool) -> None:
         """Re-initialise the worlds flagged in ``done`` and clear their solver buffers.
@@ -395,7 +400,7 @@ class Go2Env:
             dim=self.num_envs,
             inputs=[
                 self.base_quat, self.episode_step, self._resample_interval(),
-                wp.vec2(*c.lin_vel_x), wp.vec2(*c.lin_vel_y), wp.vec2(*c.ang_vel_yaw), wp.vec2(*c.heading),
+                self.command_curriculum.ranges, wp.vec2(*c.ang_vel_yaw), wp.vec2(*c.heading),
                 int(c.heading_mode), c.heading_gain, c.yaw_rate_limit, c.min_lin_vel_norm, self.cfg.seed,
                 self.step_counter, self.done, int(only_reset),
             ],
@@ -476,6 +481,7 @@ class Go2Env:
             self.randomizer.external_force_left,
         ):
             array.zero_()
+        self.command_curriculum.restart()
         self.solver.reset(self.state_0, flags=0)
         self.reset()
 
@@ -542,6 +548,13 @@ class Go2Env:
         """Redraw the randomised model properties of every env (outside the step graph)."""
         with wp.ScopedDevice(self.device):
             self.randomizer.randomize_model()
+
+    def max_command_x(self) -> float | None:
+        """Upper bound of the forward command range [m/s] (host sync), or None without the command
+        curriculum."""
+        if not self.cfg.commands.curriculum:
+            return None
+        return self.command_curriculum.max_lin_vel_x()
 
     def mean_terrain_level(self) -> float | None:
         """Mean curriculum level over envs (host sync), or None on terrain without levels."""

@@ -151,6 +151,9 @@ class OnPolicyRunner:
             level = self.env.mean_terrain_level()
             if level is not None:
                 scalars["terrain/mean_level"] = level
+            max_command = self.env.max_command_x()
+            if max_command is not None:
+                scalars["curriculum/max_command_x"] = max_command
             history.append(scalars)
             if not self.is_main:
                 continue
