@@ -1,0 +1,124 @@
+"""Which part of the rollout's policy step cannot be captured as a CUDA graph.
+
+``python -m slr_warp.capture_probe --device cuda --num-envs 1024 --json probe.json``
+
+Capturing the whole policy step can fail with ``cudaErrorStreamCaptureInvalidated``, a message
+that names no op. This command captures the step's parts one at a time on the env's (Warp's)
+stream, from the least to the most involved: a plain torch op on an env view, the policy's input
+assembly, the actor, the critic, Gaussian sampling, ``policy.act`` with gradients off and under
+inference mode, the runner's whole policy step, and that step once more in the relaxed capture
+mode (which allows the CUDA calls the default mode forbids during a capture, so a pass there and
+a failure before points at such a call rather than at an op). Each part is run eagerly three
+times first (lazy initialisation), then captured and replayed once. The parts that draw random
+numbers come after the others: a failed capture can leave torch's CUDA generator unusable.
+
+Prints one line per part and writes {"device", "torch", "warp", "parts": {name: "ok" | error}}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import gc
+import json
+import sys
+from collections.abc import Callable
+
+import torch
+import warp as wp
+
+from slr_warp.envs.device import resolve_device
+from slr_warp.envs.factory import make_env
+from slr_warp.runners.config import train_config
+from slr_warp.runners.on_policy_runner import OnPolicyRunner
+
+Part = tuple[str, Callable[[], object], Callable[[], contextlib.AbstractContextManager], str]
+"""(name, function, context it runs in, capture error mode)."""
+
+
+def probe_parts(runner: OnPolicyRunner) -> list[Part]:
+    """The policy step's parts, in probing order."""
+    env, policy = runner.env, runner.alg.policy
+    history = env.history_t if runner.uses_history else None
+    n, a = env.num_envs, env.num_actions
+    dev = env.obs_t.device
+
+    def inputs():
+        return policy._inputs(env.obs_t, history, runner.spec.read_extras(env))
+
+    def normal_sample():
+        mean = torch.zeros(n, a, device=dev)
+        return torch.distributions.Normal(mean, torch.ones_like(mean), validate_args=False).sample()
+
+    def act():
+        return policy.act(env.obs_t, history, runner.spec.read_extras(env))
+
+    no_grad, inference = torch.no_grad, torch.inference_mode
+    return [
+        ("torch_op_on_env_view", lambda: env.obs_t * 2.0, no_grad, "thread_local"),
+        ("policy_inputs", inputs, no_grad, "thread_local"),
+        ("actor", lambda: policy.actor(inputs()[0]), no_grad, "thread_local"),
+        ("critic", lambda: policy.critic(inputs()[1]), no_grad, "thread_local"),
+        ("randn", lambda: torch.randn(n, a, device=dev), no_grad, "thread_local"),
+        ("normal_sample", normal_sample, no_grad, "thread_local"),
+        ("act_no_grad", act, no_grad, "thread_local"),
+        ("act_inference_mode", act, inference, "thread_local"),
+        ("policy_step", runner.policy_step, inference, "thread_local"),
+        ("policy_step_relaxed", runner.policy_step, inference, "relaxed"),
+    ]
+
+
+def capture_part(part: Part, device: torch.device, warm_up: int = 3) -> str:
+    """Warm ``part`` up eagerly, capture it on the current stream and replay it: "ok" or the error."""
+    _, fn, context, mode = part
+    for _ in range(warm_up):
+        with context():
+            fn()
+    torch.cuda.synchronize(device)
+    stream = torch.cuda.current_stream(device)
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        graph = torch.cuda.CUDAGraph()
+        with context():
+            with torch.cuda.graph(graph, stream=stream, capture_error_mode=mode):
+                fn()
+        graph.replay()
+        torch.cuda.synchronize(device)
+        return "ok"
+    except Exception as exc:  # reported, so that the other parts are still probed
+        return f"{type(exc).__name__}: {exc}"[:1000]
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m slr_warp.capture_probe", description=__doc__, allow_abbrev=False,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--device", default="cuda")
+    p.add_argument("--num-envs", type=int, default=1024)
+    p.add_argument("--terrain", default="plane")
+    p.add_argument("--algo", default="slr")
+    p.add_argument("--json", default=None, help="write the results here")
+    args = p.parse_args(argv)
+    device = resolve_device(args.device)
+    if not device.startswith("cuda"):
+        p.error("the capture probe needs a CUDA device (--device cuda): CUDA graphs are not captured on CPU")
+    cfg = train_config(args.algo, num_envs=args.num_envs, terrain=args.terrain)
+    env = make_env(cfg, device)
+    runner = OnPolicyRunner(env, cfg, log_dir="/tmp/slr_capture_probe")
+    torch_device = env.obs_t.device
+    out = {"device": torch.cuda.get_device_name(torch_device), "torch": torch.__version__, "warp": wp.__version__,
+           "parts": {}}
+    for part in probe_parts(runner):
+        out["parts"][part[0]] = result = capture_part(part, torch_device)
+        print(f"{part[0]:24s} {result}", flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(out, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
