@@ -6,8 +6,8 @@ import numpy as np
 import warp as wp
 
 from slr_warp.envs.config import CommandConfig
-from slr_warp.kernels import commands as cmd_k
 from slr_warp.envs.reward_config import REWARD_TERMS
+from slr_warp.kernels import commands as cmd_k
 
 TRACKED_TERM = "tracking_lin_vel"
 
@@ -65,4 +65,3 @@ class CommandCurriculum:
     def max_lin_vel_x(self) -> float:
         """Upper bound of the forward command range [m/s] (host sync)."""
         return float(self.ranges.numpy()[0, 1])
-
