@@ -42,6 +42,7 @@ def test_training_writes_events_and_checkpoints_and_resumes_exactly(tmp_path, al
     for scalars in history:
         for key in ("loss/surrogate", "loss/value", "loss/entropy", "train/learning_rate", "perf/env_steps_per_s"):
             assert key in scalars and scalars[key] == scalars[key]  # present and not NaN
+        assert scalars["curriculum/max_command_x"] == pytest.approx(0.5)  # 16 steps: no check step yet
     if algo == "slr":
         assert "loss/slr/triplet" in history[0] or any(k.startswith("loss/slr/") for k in history[0])
     assert list(run.glob("events.out.tfevents.*")), "TensorBoard events must be written"
