@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import gc
 import json
 import sys
 from collections.abc import Callable
@@ -27,6 +26,7 @@ from collections.abc import Callable
 import torch
 import warp as wp
 
+from slr_warp.cuda_graph import capture
 from slr_warp.envs.device import resolve_device
 from slr_warp.envs.factory import make_env
 from slr_warp.runners.config import train_config
@@ -69,28 +69,19 @@ def probe_parts(runner: OnPolicyRunner) -> list[Part]:
 
 
 def capture_part(part: Part, device: torch.device, warm_up: int = 3) -> str:
-    """Warm ``part`` up eagerly, capture it on the current stream and replay it: "ok" or the error."""
-    _, fn, context, mode = part
-    for _ in range(warm_up):
-        with context():
-            fn()
-    torch.cuda.synchronize(device)
-    stream = torch.cuda.current_stream(device)
-    gc_was_enabled = gc.isenabled()
-    gc.disable()
+    """Warm ``part`` up eagerly, capture it the way the runner captures its graphs
+    (:func:`slr_warp.cuda_graph.capture`) and replay it: "ok" or the error."""
+    name, fn, context, mode = part
     try:
-        graph = torch.cuda.CUDAGraph()
         with context():
-            with torch.cuda.graph(graph, stream=stream, capture_error_mode=mode):
+            for _ in range(warm_up):
                 fn()
+            graph, _ = capture(fn, device, name, "runner.capture_policy", mode=mode)
         graph.replay()
         torch.cuda.synchronize(device)
         return "ok"
     except Exception as exc:  # reported, so that the other parts are still probed
         return f"{type(exc).__name__}: {exc}"[:1000]
-    finally:
-        if gc_was_enabled:
-            gc.enable()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -8,13 +8,15 @@ from collections.abc import Callable
 import torch
 
 
-def capture(fn: Callable[[], object], device: torch.device, what: str, switch: str) -> tuple[torch.cuda.CUDAGraph, object]:
+def capture(fn: Callable[[], object], device: torch.device, what: str, switch: str,
+            mode: str = "thread_local") -> tuple[torch.cuda.CUDAGraph, object]:
     """Record ``fn()`` into a new graph; returns (graph, fn's outputs, static for every replay).
 
     Capturing does not run ``fn``: replay the graph to run it. The current stream is used, so
     the graph is ordered with the env's Warp work. Garbage collection is off meanwhile (a
     finaliser freeing a Warp array or graph mid-capture would invalidate it), and the capture
-    mode is thread_local (CUDA calls of other threads, loggers, do not invalidate it). A failed
+    ``mode`` is thread_local by default (CUDA calls of other threads, loggers, do not invalidate
+    it; "relaxed" also allows this thread's calls that are unsafe during a capture). A failed
     capture raises, naming ``what`` was captured and the config ``switch`` that turns it off:
     it can leave torch's CUDA generator unusable, so there is no silent eager fallback.
     """
@@ -24,7 +26,7 @@ def capture(fn: Callable[[], object], device: torch.device, what: str, switch: s
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
-        with torch.cuda.graph(graph, stream=stream, capture_error_mode="thread_local"):
+        with torch.cuda.graph(graph, stream=stream, capture_error_mode=mode):
             out = fn()
     except RuntimeError as exc:
         raise RuntimeError(f"capturing {what} as a CUDA graph failed ({exc}); set {switch} = False to run it eagerly") from exc

@@ -3,12 +3,11 @@
 import dataclasses
 
 import numpy as np
+import pytest
 import torch
 
 from slr_warp.envs.config import go2_env, go2_eval_env, no_randomization, validate
 from slr_warp.envs.go2_env import Go2Env
-
-import pytest
 
 
 def make_env(threshold, num_envs=4):
@@ -53,7 +52,7 @@ def test_ranges_widen_by_one_step_once_per_episode_length_when_tracking_passes()
 def test_ranges_stay_when_tracking_falls_short_or_the_curriculum_is_off():
     ranges, _ = run(make_env(threshold=1.0), 21)  # the tracking reward cannot reach its maximum
     np.testing.assert_allclose(ranges[-1], [[-0.5, 0.5], [-0.5, 0.5]])
-    env = Go2Env(dataclasses.replace(go2_eval_env(make_env(threshold=1e-4).cfg)), device="cpu")
+    env = Go2Env(go2_eval_env(make_env(threshold=1e-4).cfg), device="cpu")
     assert not env.cfg.commands.curriculum and env.max_command_x() is None
     ranges, _ = run(env, 21)
     np.testing.assert_allclose(ranges[-1], [[-0.5, 0.5], [-0.5, 0.5]])

@@ -92,7 +92,6 @@ def test_only_masked_envs_are_touched():
     assert np.all(cmd[1, :2] != 9.0)
 
 
-
 def curriculum(ranges, totals, count, counter, tally=(0.0, 0.0), interval=1000, index=1, length_s=20.0,
                threshold=0.8, step=0.1, max_x=(-1.0, 1.5), max_y=(-1.0, 1.0)):
     """Run the curriculum kernel once on (2, 2) ``ranges``; returns (new ranges, new tally)."""

@@ -62,6 +62,8 @@ class CommandCurriculum:
             device=self.ranges.device,
         )
 
-    def max_lin_vel_x(self) -> float:
-        """Upper bound of the forward command range [m/s] (host sync)."""
+    def max_lin_vel_x(self) -> float | None:
+        """Upper bound of the forward command range [m/s] (host sync), or None with the curriculum off."""
+        if not self.cfg.curriculum:
+            return None
         return float(self.ranges.numpy()[0, 1])

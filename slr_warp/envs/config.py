@@ -22,9 +22,9 @@ class CommandConfig:
     rate and the yaw-rate command follows ``clip(heading_gain * wrap(heading - yaw), -1, 1)``.
 
     With ``curriculum`` on, ``lin_vel_x`` / ``lin_vel_y`` are the starting ranges (the released
-    code's [-0.5, 0.5]): once per episode length, if the envs finishing at that step earned more
-    than ``curriculum_threshold`` of the maximum linear-velocity tracking reward, every bound moves
-    out by ``curriculum_step``, up to ``curriculum_max_lin_vel_x`` / ``_y`` (released code: 1.5
+    code's [-0.5, 0.5]): once per episode length, if the episodes that ended since the last check
+    earned on average more than ``curriculum_threshold`` of the maximum linear-velocity tracking
+    reward, every bound moves out by ``curriculum_step``, up to ``curriculum_max_lin_vel_x`` / ``_y`` (released code: 1.5
     forward, 1.0 backward, 1.0 sideways). Under the only-positive reward clip this start matters:
     standing still earns about 0.56 of the tracking reward for commands in [-0.5, 0.5]^2 and
     0.20 for [-1, 1]^2, where the exploration noise's action-rate and smoothness penalties zero

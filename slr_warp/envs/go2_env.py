@@ -552,8 +552,6 @@ class Go2Env:
     def max_command_x(self) -> float | None:
         """Upper bound of the forward command range [m/s] (host sync), or None without the command
         curriculum."""
-        if not self.cfg.commands.curriculum:
-            return None
         return self.command_curriculum.max_lin_vel_x()
 
     def mean_terrain_level(self) -> float | None:
