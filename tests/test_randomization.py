@@ -7,7 +7,7 @@ import pytest
 import torch
 import warp as wp
 
-from slr_warp.envs.config import RandomizationConfig, go2_env, go2_eval_env, no_randomization
+from slr_warp.envs.config import RandomizationConfig, go2_env, go2_eval_env, no_randomization, released_randomization
 from slr_warp.envs.go2_env import Go2Env, observation_scales
 from slr_warp.kernels import randomization as dr_k
 from slr_warp.robots import go2
@@ -70,6 +70,26 @@ def test_model_samples_in_range_and_reach_the_solver(env):
     np.testing.assert_allclose(geom_friction[:, foot_geoms[0]], friction, rtol=1e-5)
     body_mass_mjw = env.solver.mjw_model.body_mass.numpy()
     np.testing.assert_allclose(body_mass_mjw.sum(axis=1), mass.sum(axis=1), rtol=1e-4)
+
+
+def test_released_preset_draws_the_released_ranges_and_keeps_link_masses_nominal():
+    env = build(randomization=released_randomization())
+    lay = env.layout
+    assert covers(env.randomizer.friction.numpy(), 0.2, 1.25)
+    payload = env.randomizer.payload.numpy()
+    assert covers(payload, -1.0, 2.0)
+    assert covers(env.randomizer.com_offset.numpy().ravel(), -0.05, 0.05)
+    mass = env.model.body_mass.numpy().reshape(N, lay.body_stride)
+    nominal = env.randomizer.nominal_mass.numpy()
+    expected = np.repeat(nominal[None], N, axis=0)
+    expected[:, lay.base_body] += payload  # the payload is the only mass change
+    np.testing.assert_allclose(mass, expected, rtol=1e-6, atol=1e-6)
+    assert covers(env.kp.numpy().ravel() / go2.KP, 0.9, 1.1)
+    assert covers(env.kd.numpy().ravel() / go2.KD, 0.9, 1.1)
+    assert covers(env.motor_strength.numpy().ravel(), 0.9, 1.1)
+    assert np.all(env.randomizer.delay.numpy() == 0)
+    r = env.cfg.randomization
+    assert not (r.restitution or r.external_force or r.delay) and r.push
 
 
 def test_restitution_sets_contact_damping_ratio(env):

@@ -101,6 +101,23 @@ def test_cli_resume_with_other_flags_is_refused(tmp_path, capsys):
     assert "another configuration" in capsys.readouterr().err
 
 
+def test_cli_randomization_preset_is_saved_and_must_match_on_resume(tmp_path, capsys):
+    run = tmp_path / "released"
+    args = ["--device", "cpu", "--num-envs", "2", "--max-iterations", "1", "--terrain", "plane", "--log-dir", str(run)]
+    assert train_main(args + ["--randomization", "released"]) == 0
+    saved = json.loads((run / "config.json").read_text())["env"]["randomization"]
+    assert saved["friction_range"] == [0.2, 1.25] and saved["external_force"] is False
+    assert saved["trunk_mass"] is False and saved["payload_mass"] == [-1.0, 2.0]
+    resume = ["--device", "cpu", "--num-envs", "2", "--max-iterations", "2", "--terrain", "plane",
+              "--resume", str(run / "model_1.pt")]
+    assert train_main(resume) == 2  # the paper preset is another configuration
+    assert "randomization" in capsys.readouterr().err
+    assert train_main(resume + ["--randomization", "released"]) == 0
+    with pytest.raises(SystemExit):
+        train_main(["--randomization", "mild"])
+    assert "invalid choice" in capsys.readouterr().err
+
+
 def test_keys_added_since_a_checkpoint_count_as_defaults():
     cfg = small_config("slr")
     saved = to_dict(cfg)

@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from slr_warp.envs.config import RANDOMIZATIONS
 from slr_warp.runners.config import ALGORITHMS, train_config
 
 
@@ -22,6 +23,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--terrain", default="rough", help="plane, rough (default), flat, all-types, analysis, or a .usda/.usdc scene from slr-terrain")
     p.add_argument("--algo", default="slr", choices=sorted(ALGORITHMS), help="method (default: slr)")
+    p.add_argument("--randomization", default="paper", choices=sorted(RANDOMIZATIONS),
+                   help="domain randomisation: paper (table A2, default), released (the released code's "
+                   "milder ranges) or none")
     p.add_argument("--log-dir", default=None, help="run directory (default: runs/<algo>_<time>)")
     p.add_argument("--resume", default=None, help="checkpoint (model_N.pt) to continue from")
     p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints (default 100)")
@@ -55,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     rank = distributed.rank if distributed is not None else 0
 
     cfg = train_config(args.algo, num_envs=args.num_envs, seed=args.seed, terrain=args.terrain)
+    cfg.env.randomization = RANDOMIZATIONS[args.randomization]()
     if args.max_iterations is not None:
         cfg.runner.max_iterations = args.max_iterations
     if args.save_interval is not None:

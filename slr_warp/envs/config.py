@@ -168,6 +168,36 @@ def no_randomization() -> RandomizationConfig:
     return cfg
 
 
+def released_randomization() -> RandomizationConfig:
+    """The released Go2 code's milder ranges (its ``go2_config.py``), in place of the paper's table A2.
+
+    Friction [0.2, 1.25], payload [-1, 2] kg, CoM +/-0.05 m, motor strength, Kp and Kd x[0.9, 1.1],
+    pushes of 1 m/s every 15 s; restitution, delay and the external force off. Its config draws no
+    trunk or link mass factors (only the payload), so those are off too.
+    """
+    cfg = RandomizationConfig()
+    cfg.trunk_mass = False
+    cfg.link_mass = False
+    cfg.com_offset_range = (-0.05, 0.05)
+    cfg.payload_mass = (-1.0, 2.0)
+    cfg.friction_range = (0.2, 1.25)
+    cfg.restitution = False
+    cfg.motor_strength_factor = (0.9, 1.1)
+    cfg.kp_factor = (0.9, 1.1)
+    cfg.kd_factor = (0.9, 1.1)
+    cfg.delay = False
+    cfg.external_force = False
+    return cfg
+
+
+RANDOMIZATIONS = {
+    "paper": RandomizationConfig,
+    "released": released_randomization,
+    "none": no_randomization,
+}
+"""Presets accepted by ``--randomization`` and the functions building them."""
+
+
 @dataclass
 class SolverConfig:
     """MuJoCo-Warp solver sizing and options (per world)."""
