@@ -6,9 +6,10 @@ Capturing the whole policy step can fail with ``cudaErrorStreamCaptureInvalidate
 that names no op. This command captures the step's parts one at a time on the env's (Warp's)
 stream, from the least to the most involved: a plain torch op on an env view, the policy's input
 assembly, the actor, the critic, Gaussian sampling, ``policy.act`` with gradients off and under
-inference mode, the runner's whole policy step, and that step once more in the relaxed capture
-mode (which allows the CUDA calls the default mode forbids during a capture, so a pass there and
-a failure before points at such a call rather than at an op). Each part is run eagerly three
+inference mode, the runner's whole policy step, that step once more in the relaxed capture mode
+(which allows the CUDA calls the default mode forbids during a capture, so a pass there and a
+failure before points at such a call rather than at an op), and once more recorded on torch's own
+capture stream instead of the env's (a pass there points at the env's stream). Each part is run eagerly three
 times first (lazy initialisation), then captured and replayed once. The parts that draw random
 numbers come after the others: a failed capture can leave torch's CUDA generator unusable.
 
@@ -32,8 +33,8 @@ from slr_warp.envs.factory import make_env
 from slr_warp.runners.config import train_config
 from slr_warp.runners.on_policy_runner import OnPolicyRunner
 
-Part = tuple[str, Callable[[], object], Callable[[], contextlib.AbstractContextManager], str]
-"""(name, function, context it runs in, capture error mode)."""
+Part = tuple[str, Callable[[], object], Callable[[], contextlib.AbstractContextManager], str, bool]
+"""(name, function, context it runs in, capture error mode, record on torch's side stream)."""
 
 
 def probe_parts(runner: OnPolicyRunner) -> list[Part]:
@@ -55,28 +56,29 @@ def probe_parts(runner: OnPolicyRunner) -> list[Part]:
 
     no_grad, inference = torch.no_grad, torch.inference_mode
     return [
-        ("torch_op_on_env_view", lambda: env.obs_t * 2.0, no_grad, "thread_local"),
-        ("policy_inputs", inputs, no_grad, "thread_local"),
-        ("actor", lambda: policy.actor(inputs()[0]), no_grad, "thread_local"),
-        ("critic", lambda: policy.critic(inputs()[1]), no_grad, "thread_local"),
-        ("randn", lambda: torch.randn(n, a, device=dev), no_grad, "thread_local"),
-        ("normal_sample", normal_sample, no_grad, "thread_local"),
-        ("act_no_grad", act, no_grad, "thread_local"),
-        ("act_inference_mode", act, inference, "thread_local"),
-        ("policy_step", runner.policy_step, inference, "thread_local"),
-        ("policy_step_relaxed", runner.policy_step, inference, "relaxed"),
+        ("torch_op_on_env_view", lambda: env.obs_t * 2.0, no_grad, "thread_local", False),
+        ("policy_inputs", inputs, no_grad, "thread_local", False),
+        ("actor", lambda: policy.actor(inputs()[0]), no_grad, "thread_local", False),
+        ("critic", lambda: policy.critic(inputs()[1]), no_grad, "thread_local", False),
+        ("randn", lambda: torch.randn(n, a, device=dev), no_grad, "thread_local", False),
+        ("normal_sample", normal_sample, no_grad, "thread_local", False),
+        ("act_no_grad", act, no_grad, "thread_local", False),
+        ("act_inference_mode", act, inference, "thread_local", False),
+        ("policy_step", runner.policy_step, inference, "thread_local", False),
+        ("policy_step_relaxed", runner.policy_step, inference, "relaxed", False),
+        ("policy_step_side_stream", runner.policy_step, inference, "thread_local", True),
     ]
 
 
 def capture_part(part: Part, device: torch.device, warm_up: int = 3) -> str:
     """Warm ``part`` up eagerly, capture it the way the runner captures its graphs
     (:func:`slr_warp.cuda_graph.capture`) and replay it: "ok" or the error."""
-    name, fn, context, mode = part
+    name, fn, context, mode, side_stream = part
     try:
         with context():
             for _ in range(warm_up):
                 fn()
-            graph, _ = capture(fn, device, name, "runner.capture_policy", mode=mode)
+            graph, _ = capture(fn, device, name, "runner.capture_policy", mode=mode, side_stream=side_stream)
         graph.replay()
         torch.cuda.synchronize(device)
         return "ok"

@@ -9,7 +9,7 @@ import torch
 
 
 def capture(fn: Callable[[], object], device: torch.device, what: str, switch: str,
-            mode: str = "thread_local") -> tuple[torch.cuda.CUDAGraph, object]:
+            mode: str = "thread_local", side_stream: bool = False) -> tuple[torch.cuda.CUDAGraph, object]:
     """Record ``fn()`` into a new graph; returns (graph, fn's outputs, static for every replay).
 
     Capturing does not run ``fn``: replay the graph to run it. The current stream is used, so
@@ -19,8 +19,10 @@ def capture(fn: Callable[[], object], device: torch.device, what: str, switch: s
     it; "relaxed" also allows this thread's calls that are unsafe during a capture). A failed
     capture raises, naming ``what`` was captured and the config ``switch`` that turns it off:
     it can leave torch's CUDA generator unusable, so there is no silent eager fallback.
+    ``side_stream`` records on torch's own capture stream instead (after a device sync); the
+    replay still runs on the stream current at replay time.
     """
-    stream = torch.cuda.current_stream(device)
+    stream = None if side_stream else torch.cuda.current_stream(device)
     torch.cuda.synchronize(device)
     graph = torch.cuda.CUDAGraph()
     gc_was_enabled = gc.isenabled()

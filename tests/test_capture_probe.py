@@ -17,9 +17,10 @@ def test_parts_run_eagerly_and_end_with_the_runners_policy_step(tmp_path):
     # the parts that draw random numbers come after every part that does not
     first_random = names.index("randn")
     assert set(names[:first_random]) == {"torch_op_on_env_view", "policy_inputs", "actor", "critic"}
-    assert names[-2:] == ["policy_step", "policy_step_relaxed"] and parts[-1][3] == "relaxed"
+    assert names[-3:] == ["policy_step", "policy_step_relaxed", "policy_step_side_stream"]
+    assert parts[-2][3] == "relaxed" and parts[-1][4] and not any(p[4] for p in parts[:-1])
     outputs = {}
-    for name, fn, context, _ in parts:
+    for name, fn, context, _, _ in parts:
         with context():
             outputs[name] = fn()
     assert outputs["actor"].shape == (3, 12) and outputs["critic"].shape == (3, 1)
