@@ -36,6 +36,7 @@ def randomize_model_kernel(
     payload_mass: wp.vec2,
     friction_enabled: int,
     friction_range: wp.vec2,
+    ground_friction: float,
     restitution_enabled: int,
     restitution_range: wp.vec2,
     seed: int,
@@ -56,9 +57,12 @@ def randomize_model_kernel(
 
     ``flags`` = (trunk mass, link masses, CoM offset, payload) switches. Every body's inertia is
     scaled with its mass (same shape, new density). The trunk gets ``factor * m + payload``
-    (clamped to stay positive) and a CoM offset [m]. Every robot shape of the env gets the sampled
-    friction coefficient. Outputs per env: friction, restitution, payload [kg], CoM offset [m]
-    (the privileged quantities); arrays of the model (body_*, shape_mu) are per model entry.
+    (clamped to stay positive) and a CoM offset [m]. Every robot shape of the env gets the contact
+    friction (mu + ground_friction) / 2 of the sampled coefficient mu and the ground's (PhysX's
+    default combine rule, under which the paper's range was drawn; the caller makes the ground
+    frictionless so that MuJoCo's larger-of-two rule picks this value). Outputs per env: friction
+    (the sampled mu), restitution, payload [kg], CoM offset [m] (the privileged quantities); arrays
+    of the model (body_*, shape_mu) are per model entry.
     """
     env = wp.tid()
     rng = wp.rand_init(stream_seed(seed, counter, SITE_MODEL), env)
@@ -98,7 +102,7 @@ def randomize_model_kernel(
     for local in range(shape_stride):
         s = env * shape_stride + local
         if mu >= 0.0:
-            shape_mu[s] = mu
+            shape_mu[s] = 0.5 * (mu + ground_friction)
         else:
             shape_mu[s] = nominal_mu[local]
     e = float(0.0)

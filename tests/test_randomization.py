@@ -59,15 +59,20 @@ def test_model_samples_in_range_and_reach_the_solver(env):
     np.testing.assert_allclose(com_model[:, lay.base_body], env.randomizer.nominal_com.numpy()[lay.base_body] + com,
                                atol=1e-6)
 
-    # every robot shape of env i has friction_i; the ground is frictionless so the robot's value rules
+    # every robot shape of env i has the robot-ground mean of friction_i and the ground's 1.0
+    # (hand-worked: a drawn 0.2 gives 0.6, 2.75 gives 1.875); the ground is frictionless so that
+    # MuJoCo's larger-of-two rule picks the robot shape's value
+    assert r.ground_friction == 1.0
+    contact = 0.5 * (friction + 1.0)
     mu = env.model.shape_material_mu.numpy()
     robot_mu = mu[: N * lay.shape_stride].reshape(N, lay.shape_stride)
-    np.testing.assert_allclose(robot_mu, np.repeat(friction[:, None], lay.shape_stride, axis=1), rtol=1e-6)
+    np.testing.assert_allclose(robot_mu, np.repeat(contact[:, None], lay.shape_stride, axis=1), rtol=1e-6)
+    assert robot_mu.min() >= 0.6 - 1e-6 and robot_mu.max() <= 1.875 + 1e-6
     assert np.all(mu[N * lay.shape_stride:] == 0.0)
     # the MuJoCo-Warp model of each world got them too
     geom_friction = env.solver.mjw_model.geom_friction.numpy()[:, :, 0]
     foot_geoms = np.nonzero(env.solver.mjc_geom_to_newton_shape.numpy()[0] == lay.foot_shapes[0])[0]
-    np.testing.assert_allclose(geom_friction[:, foot_geoms[0]], friction, rtol=1e-5)
+    np.testing.assert_allclose(geom_friction[:, foot_geoms[0]], contact, rtol=1e-5)
     body_mass_mjw = env.solver.mjw_model.body_mass.numpy()
     np.testing.assert_allclose(body_mass_mjw.sum(axis=1), mass.sum(axis=1), rtol=1e-4)
 

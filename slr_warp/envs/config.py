@@ -127,6 +127,12 @@ class RandomizationConfig:
     payload_mass: tuple[float, float] = (-1.0, 3.0)
     friction: bool = True
     friction_range: tuple[float, float] = (0.2, 2.75)
+    # The drawn coefficient is the robot's, as in the paper's Isaac Gym setup, where a contact's
+    # friction is the mean of the robot's and the terrain's (PhysX's default combine rule; the
+    # released code's terrain has friction 1.0). The robot-ground contact here gets
+    # (mu + ground_friction) / 2, so [0.2, 2.75] means contact friction [0.6, 1.875]. Using mu
+    # itself makes contacts far more slippery (0.2) than the paper's robot ever met.
+    ground_friction: float = 1.0
     # MuJoCo has no restitution coefficient: a contact's e_c = (e + ground_restitution) / 2 (the
     # PhysX mean rule the paper's Isaac Gym setup drew e under, with a ground of e = 0) is mapped to
     # the contact damping ratio zeta = -ln(e_c) / sqrt(pi^2 + ln(e_c)^2), floored at
@@ -321,5 +327,5 @@ def validate(cfg: EnvConfig) -> None:
             f"randomization.external_force_duration_s {r.external_force_duration_s} must be > 0 and at most "
             f"external_force_interval_s ({r.external_force_interval_s}); it is rounded to whole physics steps "
             f"of {cfg.sim_dt} s")
-    if r.friction_range[0] < 0.0 or r.restitution_range[0] < 0.0 or r.restitution_range[1] > 1.0:
+    if r.friction_range[0] < 0.0 or r.ground_friction < 0.0 or r.restitution_range[0] < 0.0 or r.restitution_range[1] > 1.0:
         raise ValueError("randomization: friction must be >= 0 and restitution within [0, 1]")

@@ -71,7 +71,7 @@ class DomainRandomizer:
                 lay.body_stride, lay.shape_stride, lay.base_body,
                 wp.vec4i(int(r.trunk_mass), int(r.link_mass), int(r.com_offset), int(r.payload)),
                 wp.vec2(*r.trunk_mass_factor), wp.vec2(*r.link_mass_factor), wp.vec2(*r.com_offset_range),
-                wp.vec2(*r.payload_mass), int(r.friction), wp.vec2(*r.friction_range), int(r.restitution),
+                wp.vec2(*r.payload_mass), int(r.friction), wp.vec2(*r.friction_range), r.ground_friction, int(r.restitution),
                 wp.vec2(*r.restitution_range), self.cfg.seed, self._model_draws,
             ],
             outputs=[
@@ -83,7 +83,7 @@ class DomainRandomizer:
         self._model_draws += 1
         if r.friction:
             # MuJoCo takes the larger friction of two touching geoms: a frictionless ground lets
-            # the robot's sampled coefficient decide every contact.
+            # the robot's shapes (holding the robot-ground mean) decide every contact.
             mu = m.shape_material_mu.numpy()
             mu[self._ground_shapes] = 0.0
             m.shape_material_mu.assign(mu)
