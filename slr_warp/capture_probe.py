@@ -10,8 +10,9 @@ inference mode, the runner's whole policy step, that step once more in the relax
 (which allows the CUDA calls the default mode forbids during a capture, so a pass there and a
 failure before points at such a call rather than at an op), and once more recorded on torch's
 own capture stream instead of the env's (a pass there points at the env's stream). Each part is
-run eagerly three times first (lazy initialisation), then captured and replayed once. The parts that draw random
-numbers come after the others: a failed capture can leave torch's CUDA generator unusable.
+run eagerly three times first (lazy initialisation), then captured and replayed once. The parts
+that draw random numbers come after the others: a failed capture can leave torch's CUDA
+generator unusable.
 
 Prints one line per part and writes {"device", "torch", "warp", "parts": {name: "ok" | error}}.
 """

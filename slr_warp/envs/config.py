@@ -181,19 +181,19 @@ def released_randomization() -> RandomizationConfig:
     pushes of 1 m/s every 15 s; restitution, delay and the external force off. Its config draws no
     trunk or link mass factors (only the payload), so those are off too.
     """
-    cfg = RandomizationConfig()
-    cfg.trunk_mass = False
-    cfg.link_mass = False
-    cfg.com_offset_range = (-0.05, 0.05)
-    cfg.payload_mass = (-1.0, 2.0)
-    cfg.friction_range = (0.2, 1.25)
-    cfg.restitution = False
-    cfg.motor_strength_factor = (0.9, 1.1)
-    cfg.kp_factor = (0.9, 1.1)
-    cfg.kd_factor = (0.9, 1.1)
-    cfg.delay = False
-    cfg.external_force = False
-    return cfg
+    return RandomizationConfig(
+        trunk_mass=False,
+        link_mass=False,
+        com_offset_range=(-0.05, 0.05),
+        payload_mass=(-1.0, 2.0),
+        friction_range=(0.2, 1.25),
+        restitution=False,
+        motor_strength_factor=(0.9, 1.1),
+        kp_factor=(0.9, 1.1),
+        kd_factor=(0.9, 1.1),
+        delay=False,
+        external_force=False,
+    )
 
 
 RANDOMIZATIONS = {
@@ -327,5 +327,5 @@ def validate(cfg: EnvConfig) -> None:
             f"randomization.external_force_duration_s {r.external_force_duration_s} must be > 0 and at most "
             f"external_force_interval_s ({r.external_force_interval_s}); it is rounded to whole physics steps "
             f"of {cfg.sim_dt} s")
-    if r.friction_range[0] < 0.0 or r.ground_friction < 0.0 or r.restitution_range[0] < 0.0 or r.restitution_range[1] > 1.0:
+    if min(r.friction_range[0], r.ground_friction, r.restitution_range[0]) < 0.0 or r.restitution_range[1] > 1.0:
         raise ValueError("randomization: friction must be >= 0 and restitution within [0, 1]")

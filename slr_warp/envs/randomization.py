@@ -71,8 +71,8 @@ class DomainRandomizer:
                 lay.body_stride, lay.shape_stride, lay.base_body,
                 wp.vec4i(int(r.trunk_mass), int(r.link_mass), int(r.com_offset), int(r.payload)),
                 wp.vec2(*r.trunk_mass_factor), wp.vec2(*r.link_mass_factor), wp.vec2(*r.com_offset_range),
-                wp.vec2(*r.payload_mass), int(r.friction), wp.vec2(*r.friction_range), r.ground_friction, int(r.restitution),
-                wp.vec2(*r.restitution_range), self.cfg.seed, self._model_draws,
+                wp.vec2(*r.payload_mass), int(r.friction), wp.vec2(*r.friction_range), r.ground_friction,
+                int(r.restitution), wp.vec2(*r.restitution_range), self.cfg.seed, self._model_draws,
             ],
             outputs=[
                 m.body_mass, m.body_inv_mass, m.body_com, m.body_inertia, m.body_inv_inertia, shape_mu,
