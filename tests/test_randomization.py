@@ -136,6 +136,18 @@ def test_actuation_samples_in_range_and_only_reset_envs_resample(env):
     assert np.all(kp2[mask] != kp[mask])
 
 
+def test_configured_pd_gains_are_the_nominal_that_the_factors_scale():
+    plain = build(num_envs=8, randomization=no_randomization(), kp=40.0, kd=1.0)
+    np.testing.assert_array_equal(plain.kp.numpy(), np.full((8, 12), 40.0, np.float32))
+    np.testing.assert_array_equal(plain.kd.numpy(), np.full((8, 12), 1.0, np.float32))
+    drawn = build(kp=40.0, kd=1.0)
+    r = drawn.cfg.randomization
+    assert covers(drawn.kp.numpy().ravel() / 40.0, *r.kp_factor)
+    assert covers(drawn.kd.numpy().ravel() / 1.0, *r.kd_factor)
+    with pytest.raises(ValueError, match="kp and kd must be > 0"):
+        build(num_envs=2, kd=0.0)
+
+
 def test_same_seed_same_draws_other_seed_other_draws():
     a, b, c = (build(num_envs=4, seed=s) for s in (9, 9, 10))
     for name in ("friction", "payload", "restitution"):

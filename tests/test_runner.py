@@ -118,6 +118,20 @@ def test_cli_randomization_preset_is_saved_and_must_match_on_resume(tmp_path, ca
     assert "invalid choice" in capsys.readouterr().err
 
 
+def test_cli_pd_gains_are_saved_used_and_must_match_on_resume(tmp_path, capsys):
+    run = tmp_path / "kp40"
+    args = ["--device", "cpu", "--num-envs", "2", "--max-iterations", "1", "--terrain", "plane", "--log-dir", str(run)]
+    assert train_main(args + ["--kp", "40", "--kd", "1.0"]) == 0
+    saved = json.loads((run / "config.json").read_text())["env"]
+    assert saved["kp"] == 40.0 and saved["kd"] == 1.0
+    resume = ["--device", "cpu", "--num-envs", "2", "--max-iterations", "2", "--terrain", "plane",
+              "--resume", str(run / "model_1.pt")]
+    assert train_main(resume) == 2  # the paper's 20 / 0.5 is another configuration
+    assert "env.kp" in capsys.readouterr().err
+    assert train_main(args + ["--kp", "0"]) == 2
+    assert "--kp must be > 0" in capsys.readouterr().err
+
+
 def test_keys_added_since_a_checkpoint_count_as_defaults():
     cfg = small_config("slr")
     saved = to_dict(cfg)

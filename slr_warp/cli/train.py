@@ -26,6 +26,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--randomization", default="paper", choices=sorted(RANDOMIZATIONS),
                    help="domain randomisation: paper (table A2, default), released (the released code's "
                    "milder ranges) or none")
+    p.add_argument("--kp", type=float, default=None,
+                   help="joint PD stiffness in N m/rad (default: the paper's 20; the released code uses 40)")
+    p.add_argument("--kd", type=float, default=None,
+                   help="joint PD damping in N m s/rad (default: the paper's 0.5; the released code uses 1.0)")
     p.add_argument("--log-dir", default=None, help="run directory (default: runs/<algo>_<time>)")
     p.add_argument("--resume", default=None, help="checkpoint (model_N.pt) to continue from")
     p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints (default 100)")
@@ -60,6 +64,13 @@ def main(argv: list[str] | None = None) -> int:
 
     cfg = train_config(args.algo, num_envs=args.num_envs, seed=args.seed, terrain=args.terrain)
     cfg.env.randomization = RANDOMIZATIONS[args.randomization]()
+    for name in ("kp", "kd"):
+        value = getattr(args, name)
+        if value is not None:
+            if not value > 0.0:
+                print(f"error: --{name} must be > 0, got {value}", file=sys.stderr)
+                return 2
+            setattr(cfg.env, name, value)
     if args.max_iterations is not None:
         cfg.runner.max_iterations = args.max_iterations
     if args.save_interval is not None:

@@ -291,6 +291,8 @@ def validate(cfg: EnvConfig) -> None:
         raise ValueError(f"sim_dt must be > 0 and decimation >= 1, got {cfg.sim_dt}, {cfg.decimation}")
     if cfg.decimation % 2:
         raise ValueError("decimation must be even: the state double-buffer swaps once per substep")
+    if not (cfg.kp > 0.0 and cfg.kd > 0.0):
+        raise ValueError(f"kp and kd must be > 0 (N m/rad, N m s/rad), got {cfg.kp}, {cfg.kd}")
     if cfg.observations.history_length < 1:
         raise ValueError("observations.history_length must be >= 1")
     if not cfg.solver.contact_depth_limit >= 0.0:
