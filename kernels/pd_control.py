@@ -1,6 +1,9 @@
 """Joint-space PD control: actions to joint targets, targets to clipped joint torques.
 
-The policy outputs actions a (12 per env); the joint position target is ``q_default + scale * a``.
+The policy outputs actions a (12 per env); the joint position target is
+``q_default + scale_j * ((1 - w) clip(a_t) + w clip(a_{t-1}))`` with a per-joint scale (the
+released code halves the hips') and ``w`` the weight of the previous action (0: no filter; the
+released code uses 0.2).
 Every physics substep the torque ``tau = s * (Kp (q_target - q) - Kd qdot)`` is clipped at the
 effort limit and written to Newton's ``control.joint_f`` (the solver does not clamp it). ``s`` is a
 per-joint motor-strength factor (1 without randomisation); Kp and Kd are per env and joint so that
@@ -15,16 +18,21 @@ import warp as wp
 @wp.kernel
 def actions_to_targets_kernel(
     actions: wp.array2d[float],
+    actions_prev: wp.array2d[float],
     default_joint_pos: wp.array[float],
-    action_scale: float,
+    joint_action_scale: wp.array[float],
     action_clip: float,
+    previous_weight: float,
     # outputs
     joint_targets: wp.array2d[float],
 ):
-    """Joint targets [rad] from actions; launch dim (num_envs, joint_count)."""
+    """Joint targets [rad] from a_t and a_{t-1} (N, 12); ``joint_action_scale`` (12,) rad per unit
+    action; launch dim (num_envs, joint_count)."""
     env, j = wp.tid()
     a = wp.clamp(actions[env, j], -action_clip, action_clip)
-    joint_targets[env, j] = default_joint_pos[j] + action_scale * a
+    a_prev = wp.clamp(actions_prev[env, j], -action_clip, action_clip)
+    blended = (1.0 - previous_weight) * a + previous_weight * a_prev
+    joint_targets[env, j] = default_joint_pos[j] + joint_action_scale[j] * blended
 
 
 @wp.kernel

@@ -4,9 +4,13 @@ The exported module takes only what the robot measures, the proprioceptive histo
 ``obs_history`` (B, H, 45) float32, oldest to newest (o_t is the last row), and returns joint
 position targets (B, 12) in radians, tree order::
 
-    targets = default_joint_pos + action_scale * clip(mean, -action_clip, action_clip)
+    targets = default_joint_pos + joint_action_scale * ((1 - w) clip(mean) + w clip(a_prev))
 
-where ``mean`` is the actor's deterministic action: ``actor([o_t, encoder(o^H)])`` for SLR and
+where ``clip`` limits to [-action_clip, action_clip], ``joint_action_scale`` is the per-joint
+scale (one value for all joints with the paper's control), ``w`` is the action filter's weight
+of the previous action ``a_prev`` (0 with the paper's control), read from the newest
+observation's last-action block, and ``mean`` is the actor's deterministic action:
+``actor([o_t, encoder(o^H)])`` for SLR and
 the latent methods (implicit: the student phi(o^H); explicit: the estimator; HIM: [v~, z];
 combined methods: the concatenation) and ``actor(o_t)`` for plain PPO. The critic, the SLR
 transition model, the implicit teacher and HIM's target encoder and prototypes are left out:
@@ -34,7 +38,7 @@ from torch import Tensor, nn
 from slr_warp.algorithms.methods.policy import LatentActorCritic
 from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic
 from slr_warp.envs.config import EnvConfig
-from slr_warp.envs.go2_env import observation_scales
+from slr_warp.envs.go2_env import joint_action_scales, observation_scales
 from slr_warp.robots import go2
 
 __all__ = [
@@ -90,21 +94,23 @@ class DeployablePolicy(nn.Module):
         policy: a trained :class:`SLRActorCritic`, :class:`ActorCritic` or
             :class:`LatentActorCritic`; it is copied, never modified.
         default_joint_pos: (12,) nominal joint angles (rad), tree order.
-        action_scale: rad per unit action.
+        action_scale: rad per unit action, one value or (12,) per joint.
         action_clip: actions are clipped to [-action_clip, action_clip] before scaling.
         history_length: rows H of ``obs_history``; must match the encoder's input.
         raw_actions: return the actor's mean action (B, 12) instead of joint targets.
+        action_filter: weight ``w`` of the previous action in the targets, in [0, 1).
     """
 
     def __init__(
         self,
         policy: nn.Module,
         default_joint_pos: Tensor | Any,
-        action_scale: float,
+        action_scale: float | Any,
         action_clip: float,
         history_length: int,
         *,
         raw_actions: bool = False,
+        action_filter: float = 0.0,
     ) -> None:
         super().__init__()
         self.method = method_name(policy)
@@ -128,9 +134,16 @@ class DeployablePolicy(nn.Module):
                 f"default_joint_pos has {default.numel()} values, the policy {self.action_dim} actions"
             )
         self.register_buffer("default_joint_pos", default.clone())
-        self.action_scale = float(action_scale)
+        scale = torch.as_tensor(np.array(action_scale, dtype=np.float32)).to(device).reshape(-1)
+        if scale.numel() not in (1, self.action_dim):
+            raise ValueError(f"action_scale has {scale.numel()} values: give one or {self.action_dim}")
+        self.register_buffer("joint_action_scale", scale.expand(self.action_dim).clone())
         self.action_clip = float(action_clip)
         self.raw_actions = bool(raw_actions)
+        if not 0.0 <= action_filter < 1.0:
+            raise ValueError(f"action_filter must lie in [0, 1), got {action_filter}")
+        self.action_filter = float(action_filter)
+        self.last_action_start = self.obs_dim - self.action_dim  # the last block of o_t
 
     @classmethod
     def from_env_config(
@@ -138,8 +151,8 @@ class DeployablePolicy(nn.Module):
     ) -> DeployablePolicy:
         """Wrap ``policy`` with the Go2 default pose and the action settings of ``env_cfg``."""
         return cls(
-            policy, go2.DEFAULT_JOINT_POS, env_cfg.action_scale, env_cfg.action_clip,
-            env_cfg.observations.history_length, raw_actions=raw_actions,
+            policy, go2.DEFAULT_JOINT_POS, joint_action_scales(env_cfg), env_cfg.action_clip,
+            env_cfg.observations.history_length, raw_actions=raw_actions, action_filter=env_cfg.action_filter,
         )
 
     @property
@@ -160,8 +173,12 @@ class DeployablePolicy(nn.Module):
         mean = self.mean_action(obs_history)
         if self.raw_actions:
             return mean
-        clipped = torch.clamp(mean, -self.action_clip, self.action_clip)
-        return self.default_joint_pos + self.action_scale * clipped
+        blended = torch.clamp(mean, -self.action_clip, self.action_clip)
+        if self.action_filter > 0.0:
+            previous = obs_history[:, -1, self.last_action_start:]
+            previous = torch.clamp(previous, -self.action_clip, self.action_clip)
+            blended = (1.0 - self.action_filter) * blended + self.action_filter * previous
+        return self.default_joint_pos + self.joint_action_scale * blended
 
 
 def _frozen_copy(module: nn.Module) -> nn.Module:
@@ -204,7 +221,8 @@ def policy_metadata(module: DeployablePolicy, env_cfg: EnvConfig) -> dict[str, A
             "name": module.output_name, "shape": ["batch", module.action_dim], "dtype": "float32",
             "meaning": "raw actions (before clip and scale), tree order" if module.raw_actions
                        else "joint position targets (rad), tree order: default_joint_pos + "
-                            "action_scale * clip(action, -action_clip, action_clip)",
+                            "joint_action_scale * ((1 - action_filter) * clip(action) + action_filter * "
+                            "clip(last_action)), clip to [-action_clip, action_clip]",
         },
         "joint_names": list(go2.JOINT_NAMES),
         "sdk_joint_names": list(go2.SDK_JOINT_NAMES),
@@ -219,7 +237,9 @@ def policy_metadata(module: DeployablePolicy, env_cfg: EnvConfig) -> dict[str, A
         "observation_layout": layout,
         "observation_scales": _floats(scales),
         "observation_clip": float(env_cfg.observations.clip),
-        "action_scale": module.action_scale,
+        "action_scale": float(env_cfg.action_scale),
+        "joint_action_scale": _floats(module.joint_action_scale.cpu().numpy()),
+        "action_filter": module.action_filter,
         "action_clip": module.action_clip,
         "kp": [float(env_cfg.kp)] * joint_count,
         "kd": [float(env_cfg.kd)] * joint_count,

@@ -252,3 +252,21 @@ def test_solver_usage_reports_buffer_fill(env):
     assert usage["contacts"] == pytest.approx(float(d.nacon.numpy()[0]) / d.naconmax)
     assert 4 * N / d.naconmax <= usage["contacts"] < 1.0
     assert 0.0 < usage["constraints"] < 1.0
+
+
+def test_released_control_filters_and_scales_the_joint_targets():
+    from slr_warp.envs.config import CONTROLS
+
+    env = make_env(**CONTROLS["released"])
+    env.reset()
+    a1 = torch.linspace(-2, 2, N * 12).reshape(N, 12)
+    a2 = torch.linspace(1, -1, N * 12).reshape(N, 12)
+    default = torch.as_tensor(go2.DEFAULT_JOINT_POS, dtype=torch.float32)
+    scale = torch.tensor([0.125, 0.25, 0.25] * 4)  # 0.25 rad per unit, hips at half
+    _, _, done, _ = env.step(a1)
+    assert not done.any()
+    first = wp.to_torch(env.joint_targets).clone()
+    torch.testing.assert_close(first, default + scale * 0.8 * a1)  # a_(t-1) = 0 after the reset
+    env.step(a2)
+    torch.testing.assert_close(wp.to_torch(env.joint_targets), default + scale * (0.8 * a2 + 0.2 * a1))
+    assert env.kp.numpy().min() == env.kp.numpy().max() == 40.0  # evaluation copy: no randomisation

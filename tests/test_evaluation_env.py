@@ -102,3 +102,28 @@ def test_mujoco_pd_standing_matches_newton(env):
         data.qfrc_applied[6:18] = np.clip(torque, -effort, effort)
         mujoco.mj_step(model, data)
     assert data.qpos[2] == pytest.approx(newton_height, abs=0.01)
+
+
+def test_sim2sim_targets_match_the_env_with_the_released_control():
+    import dataclasses
+
+    import warp as wp
+
+    from slr_warp.envs.config import CONTROLS, go2_env, go2_eval_env
+    from slr_warp.envs.go2_env import Go2Env, joint_action_scales
+    from slr_warp.evaluation.sim2sim import targets_and_action
+
+    cfg = dataclasses.replace(go2_eval_env(go2_env(num_envs=1, seed=2)), use_cuda_graph=False,
+                              **CONTROLS["released"])
+    env = Go2Env(cfg, device="cpu")
+    env.reset()
+    a1, a2 = 0.4 * torch.randn(2, 1, 12, generator=torch.Generator().manual_seed(3))
+    env.step(a1)
+    env.step(a2)
+    default, scale = np.asarray(go2.DEFAULT_JOINT_POS), joint_action_scales(cfg).astype(np.float64)
+    target, action = targets_and_action(a2[0].numpy(), True, a1[0].numpy(), default, scale, 0.2, 100.0)
+    np.testing.assert_allclose(target, wp.to_torch(env.joint_targets)[0].numpy(), atol=1e-6)
+    np.testing.assert_array_equal(action, a2[0].numpy())
+    same, inverted = targets_and_action(target, False, a1[0].numpy(), default, scale, 0.2, 100.0)
+    np.testing.assert_array_equal(same, target)
+    np.testing.assert_allclose(inverted, a2[0].numpy(), atol=1e-6)

@@ -84,6 +84,34 @@ def test_clip_and_raw_actions():
     torch.testing.assert_close(raw, mean)
 
 
+def test_released_control_export_filters_with_the_history_and_loads_back(tmp_path):
+    import dataclasses
+
+    from slr_warp.envs.config import CONTROLS
+    from slr_warp.evaluation.loading import load_actor
+
+    cfg = dataclasses.replace(go2_env(num_envs=1), **CONTROLS["released"])
+    policy = _policy("slr")
+    paths = export_policy(policy, cfg, tmp_path)
+    history = _history(6, seed=4) * 3.0
+    with torch.no_grad():
+        mean = policy.act_inference(history[:, -1], history)
+        scripted = torch.jit.load(str(paths["torchscript"]))(history)
+    previous = history[:, -1, O - A:]  # o_t's last-action block is a_(t-1)
+    scale = torch.tensor([0.125, 0.25, 0.25] * 4)
+    default = torch.tensor(np.array(go2.DEFAULT_JOINT_POS))
+    torch.testing.assert_close(scripted, default + scale * (0.8 * mean + 0.2 * previous), atol=1e-5, rtol=0)
+    np.testing.assert_allclose(_onnx(paths["onnx"], history), scripted.numpy(), atol=1e-5)
+    meta = json.loads(paths["metadata"].read_text())
+    assert meta["joint_action_scale"] == [0.125, 0.25, 0.25] * 4 and meta["action_filter"] == 0.2
+    assert meta["kp"] == [40.0] * 12 and meta["kd"] == [1.0] * 12
+    loaded = load_actor(paths["torchscript"])  # inverts the targets back to the env's actions
+    assert (loaded.env_cfg.kp, loaded.env_cfg.kd) == (40.0, 1.0)
+    assert (loaded.env_cfg.hip_action_scale, loaded.env_cfg.action_filter) == (0.5, 0.2)
+    with torch.no_grad():
+        torch.testing.assert_close(loaded.act(history[:, -1], history), mean, atol=1e-4, rtol=0)
+
+
 def test_raw_action_export_names_its_output(tmp_path):
     paths = export_policy(_policy("ppo"), go2_env(num_envs=1), tmp_path, name="raw", raw_actions=True)
     session = ort.InferenceSession(str(paths["onnx"]), providers=["CPUExecutionProvider"])

@@ -8,18 +8,34 @@ from slr_warp.kernels import pd_control as pd_k
 N, J, COORD, DOF = 3, 12, 19, 18
 
 
+def targets(actions, actions_prev, default, scale, clip, weight):
+    out = wp.zeros(actions.shape, dtype=float, device="cpu")
+    wp.launch(
+        pd_k.actions_to_targets_kernel, dim=actions.shape,
+        inputs=[wp.array(actions, device="cpu"), wp.array(actions_prev, device="cpu"),
+                wp.array(default, device="cpu"), wp.array(scale, device="cpu"), clip, weight],
+        outputs=[out], device="cpu",
+    )
+    return out.numpy()
+
+
 def test_actions_to_targets_matches_numpy():
     rng = np.random.default_rng(0)
     actions = rng.uniform(-150, 150, (N, J)).astype(np.float32)
+    actions_prev = rng.uniform(-150, 150, (N, J)).astype(np.float32)
     default = rng.uniform(-1, 1, J).astype(np.float32)
-    out = wp.zeros((N, J), dtype=float, device="cpu")
-    wp.launch(
-        pd_k.actions_to_targets_kernel, dim=(N, J),
-        inputs=[wp.array(actions, device="cpu"), wp.array(default, device="cpu"), 0.25, 100.0],
-        outputs=[out], device="cpu",
+    uniform = np.full(J, 0.25, np.float32)
+    np.testing.assert_allclose(
+        targets(actions, actions_prev, default, uniform, 100.0, 0.0),
+        default + 0.25 * np.clip(actions, -100, 100), rtol=1e-6,
     )
-    expected = default + 0.25 * np.clip(actions, -100, 100)
-    np.testing.assert_allclose(out.numpy(), expected, rtol=1e-6)
+    # the released code's control: hips at half scale, 0.8 a_t + 0.2 a_(t-1), both clipped first
+    scale = np.tile(np.array([0.125, 0.25, 0.25], np.float32), 4)
+    expected = default + scale * (0.8 * np.clip(actions, -100, 100) + 0.2 * np.clip(actions_prev, -100, 100))
+    np.testing.assert_allclose(targets(actions, actions_prev, default, scale, 100.0, 0.2), expected, rtol=1e-5, atol=1e-6)
+    # hand-worked: a_t = 1, a_(t-1) = -1 on a hip -> 0.1 + 0.125 * (0.8 - 0.2) = 0.175
+    one = targets(np.ones((1, J), np.float32), -np.ones((1, J), np.float32), np.full(J, 0.1, np.float32), scale, 100.0, 0.2)
+    assert abs(one[0, 0] - 0.175) < 1e-6 and abs(one[0, 1] - 0.25) < 1e-6
 
 
 def test_pd_torque_with_clipping_matches_numpy():

@@ -130,6 +130,12 @@ def test_cli_pd_gains_are_saved_used_and_must_match_on_resume(tmp_path, capsys):
     assert "env.kp" in capsys.readouterr().err
     assert train_main(args + ["--kp", "0"]) == 2
     assert "--kp must be > 0" in capsys.readouterr().err
+    released = tmp_path / "released_control"
+    args = ["--device", "cpu", "--num-envs", "2", "--max-iterations", "1", "--terrain", "plane",
+            "--log-dir", str(released), "--control", "released", "--kd", "0.8"]
+    assert train_main(args) == 0
+    saved = json.loads((released / "config.json").read_text())["env"]
+    assert (saved["kp"], saved["kd"], saved["hip_action_scale"], saved["action_filter"]) == (40.0, 0.8, 0.5, 0.2)
 
 
 def test_keys_added_since_a_checkpoint_count_as_defaults():

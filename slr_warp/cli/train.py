@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from slr_warp.envs.config import RANDOMIZATIONS
+from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS
 from slr_warp.runners.config import ALGORITHMS, train_config
 
 
@@ -26,10 +26,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--randomization", default="paper", choices=sorted(RANDOMIZATIONS),
                    help="domain randomisation: paper (table A2, default), released (the released code's "
                    "milder ranges) or none")
-    p.add_argument("--kp", type=float, default=None,
-                   help="joint PD stiffness in N m/rad (default: the paper's 20; the released code uses 40)")
-    p.add_argument("--kd", type=float, default=None,
-                   help="joint PD damping in N m s/rad (default: the paper's 0.5; the released code uses 1.0)")
+    p.add_argument("--control", default="paper", choices=sorted(CONTROLS),
+                   help="joint control: paper (Kp 20, Kd 0.5, default) or released (the released code's Kp 40, "
+                   "Kd 1.0, hip actions x0.5, target from 0.8 a_t + 0.2 a_t-1)")
+    p.add_argument("--kp", type=float, default=None, help="joint PD stiffness in N m/rad (overrides --control)")
+    p.add_argument("--kd", type=float, default=None, help="joint PD damping in N m s/rad (overrides --control)")
     p.add_argument("--log-dir", default=None, help="run directory (default: runs/<algo>_<time>)")
     p.add_argument("--resume", default=None, help="checkpoint (model_N.pt) to continue from")
     p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints (default 100)")
@@ -64,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
 
     cfg = train_config(args.algo, num_envs=args.num_envs, seed=args.seed, terrain=args.terrain)
     cfg.env.randomization = RANDOMIZATIONS[args.randomization]()
+    for name, value in CONTROLS[args.control].items():
+        setattr(cfg.env, name, value)
     for name in ("kp", "kd"):
         value = getattr(args, name)
         if value is not None:

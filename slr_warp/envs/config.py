@@ -236,6 +236,10 @@ class EnvConfig:
     action_clip: float = 100.0
     kp: float = 20.0
     kd: float = 0.5
+    # The released code's control, not in the paper: the hip (abduction) actions scaled by 0.5 and
+    # the joint target built from (1 - w) a_t + w a_{t-1} with w = 0.2 (see CONTROLS).
+    hip_action_scale: float = 1.0
+    action_filter: float = 0.0
     use_cuda_graph: bool = True
     # Privileged terrain height scan around the base (17 x 11 points) for baselines' critics.
     height_scan: bool = False
@@ -256,6 +260,14 @@ class EnvConfig:
     def max_episode_steps(self) -> int:
         """Episode length in policy steps."""
         return int(math.ceil(self.episode_length_s / self.policy_dt))
+
+
+CONTROLS: dict[str, dict[str, float]] = {
+    "paper": {"kp": 20.0, "kd": 0.5, "hip_action_scale": 1.0, "action_filter": 0.0},
+    "released": {"kp": 40.0, "kd": 1.0, "hip_action_scale": 0.5, "action_filter": 0.2},
+}
+"""Joint control presets (EnvConfig fields): the paper's PD gains, or the released code's gains,
+hip action scale and action filter."""
 
 
 def go2_env(num_envs: int = 4096, seed: int = 1) -> EnvConfig:
@@ -293,6 +305,14 @@ def validate(cfg: EnvConfig) -> None:
         raise ValueError("decimation must be even: the state double-buffer swaps once per substep")
     if not (cfg.kp > 0.0 and cfg.kd > 0.0):
         raise ValueError(f"kp and kd must be > 0 (N m/rad, N m s/rad), got {cfg.kp}, {cfg.kd}")
+    if not cfg.hip_action_scale > 0.0:
+        raise ValueError(
+            f"hip_action_scale must be > 0 (1: the paper, 0.5: the released code), got {cfg.hip_action_scale}"
+        )
+    if not 0.0 <= cfg.action_filter < 1.0:
+        raise ValueError(
+            f"action_filter (the weight of a_(t-1)) must lie in [0, 1), got {cfg.action_filter}"
+        )
     if cfg.observations.history_length < 1:
         raise ValueError("observations.history_length must be >= 1")
     if not cfg.solver.contact_depth_limit >= 0.0:

@@ -61,6 +61,13 @@ def observation_scales(cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     return scales, noise
 
 
+def joint_action_scales(cfg: EnvConfig) -> np.ndarray:
+    """(12,) rad per unit action, tree order: ``action_scale``, times ``hip_action_scale`` on the
+    hip (abduction) joints."""
+    hip = np.array([name.endswith("_hip_joint") for name in go2.JOINT_NAMES])
+    return np.where(hip, cfg.action_scale * cfg.hip_action_scale, cfg.action_scale).astype(np.float32)
+
+
 class Go2Env:
     """N Go2 worlds in one Newton model; see the module docstring for the step."""
 
@@ -119,6 +126,7 @@ class Go2Env:
         cfg = self.cfg
         zeros = lambda shape, dtype=float: wp.zeros(shape, dtype=dtype, device=d)  # noqa: E731
         self.default_joint_pos = wp.array(go2.DEFAULT_JOINT_POS, dtype=float, device=d)
+        self.joint_action_scale = wp.array(joint_action_scales(cfg), dtype=float, device=d)
         self.effort_limit = wp.array(go2.EFFORT_LIMIT, dtype=float, device=d)
         self.kp = wp.full((n, ACTION_DIM), cfg.kp, dtype=float, device=d)
         self.kd = wp.full((n, ACTION_DIM), cfg.kd, dtype=float, device=d)
@@ -219,7 +227,10 @@ class Go2Env:
         wp.launch(
             pd_k.actions_to_targets_kernel,
             dim=(n, ACTION_DIM),
-            inputs=[self.actions, self.default_joint_pos, cfg.action_scale, cfg.action_clip],
+            inputs=[
+                self.actions, self.actions_prev, self.default_joint_pos, self.joint_action_scale,
+                cfg.action_clip, cfg.action_filter,
+            ],
             outputs=[self.joint_targets],
         )
         for substep in range(cfg.decimation):

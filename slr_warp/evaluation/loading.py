@@ -143,19 +143,33 @@ def _load_torchscript(path: Path, device: str | torch.device) -> LoadedActor:
             f"'{path}' reads {meta.get('observation_dim')} observation values, the env gives {OBS_DIM}"
         )
     env_cfg = go2_env(num_envs=1)
+    base_scale = float(meta["action_scale"])
+    scale = torch.tensor(meta.get("joint_action_scale", [base_scale] * ACTION_DIM), dtype=torch.float32, device=device)
+    hip = [i for i, name in enumerate(meta["joint_names"]) if name.endswith("_hip_joint")]
+    weight = float(meta.get("action_filter", 0.0))
     env_cfg = dataclasses.replace(
         env_cfg,
-        action_scale=float(meta["action_scale"]),
+        kp=float(meta["kp"][0]),
+        kd=float(meta["kd"][0]),
+        action_scale=base_scale,
+        hip_action_scale=float(scale[hip[0]]) / base_scale,
+        action_filter=weight,
         action_clip=float(meta["action_clip"]),
         observations=dataclasses.replace(env_cfg.observations, history_length=int(meta["history_length"])),
     )
     default = torch.tensor(meta["default_joint_pos"], dtype=torch.float32, device=device)
-    scale = float(meta["action_scale"])
+    clip = float(meta["action_clip"])
     raw = meta["output"]["name"] == "actions"
 
     def act(obs: Tensor, history: Tensor) -> Tensor:
         out = module(history)
-        # joint targets = default + scale * clip(action): invert (exact while |action| < clip)
-        return out if raw else (out - default) / scale
+        if raw:
+            return out
+        # targets = default + scale * ((1 - w) clip(a) + w clip(a_prev)): invert (exact while |a| < clip)
+        blended = (out - default) / scale
+        if weight > 0.0:
+            previous = torch.clamp(history[:, -1, OBS_DIM - ACTION_DIM:], -clip, clip)
+            blended = (blended - weight * previous) / (1.0 - weight)
+        return blended
 
     return LoadedActor(act, str(meta["method"]), env_cfg, path)

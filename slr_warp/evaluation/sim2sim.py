@@ -23,7 +23,7 @@ import numpy as np
 
 from slr_warp.robots import go2
 
-__all__ = ["Sim2SimProtocol", "build_mujoco_model", "observation", "run_sim2sim"]
+__all__ = ["Sim2SimProtocol", "build_mujoco_model", "observation", "run_sim2sim", "targets_and_action"]
 
 TRUNK_GEOMS = ("base_box", "head")
 
@@ -101,7 +101,9 @@ def run_sim2sim(onnx_path: str | Path, protocol: Sim2SimProtocol = Sim2SimProtoc
     scales = np.asarray(meta["observation_scales"], dtype=np.float64)
     kp, kd = np.asarray(meta["kp"]), np.asarray(meta["kd"])
     effort = np.asarray(meta["effort_limit"])
-    action_scale, history_length = float(meta["action_scale"]), int(meta["history_length"])
+    history_length = int(meta["history_length"])
+    scale = np.asarray(meta.get("joint_action_scale", [meta["action_scale"]] * 12), dtype=np.float64)
+    weight, clip = float(meta.get("action_filter", 0.0)), float(meta["action_clip"])
     command = np.asarray(protocol.command, dtype=np.float64)
     trunk = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name) for name in TRUNK_GEOMS}
     ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
@@ -121,12 +123,9 @@ def run_sim2sim(onnx_path: str | Path, protocol: Sim2SimProtocol = Sim2SimProtoc
         else:
             history = np.concatenate([history[1:], obs[None]])
         out = session.run([output_name], {input_name: history[None].astype(np.float32)})[0][0].astype(np.float64)
-        if output_name == "actions":
-            last_action = out
-            target = default + action_scale * np.clip(out, -meta["action_clip"], meta["action_clip"])
-        else:
-            target = out
-            last_action = (out - default) / action_scale
+        target, last_action = targets_and_action(
+            out, output_name == "actions", last_action, default, scale, weight, clip
+        )
         for _ in range(int(meta["decimation"])):
             torque = kp * (target - data.qpos[7:19]) - kd * data.qvel[6:18]
             data.qfrc_applied[6:18] = np.clip(torque, -effort, effort)
@@ -137,6 +136,20 @@ def run_sim2sim(onnx_path: str | Path, protocol: Sim2SimProtocol = Sim2SimProtoc
             break
     duration = steps * model.opt.timestep * meta["decimation"]
     return _summary(data, command, protocol, fell_at, duration, heights, onnx_path)
+
+
+def targets_and_action(
+    out: np.ndarray, out_is_action: bool, last_action: np.ndarray, default: np.ndarray, scale: np.ndarray,
+    weight: float, clip: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(joint targets (12,) rad, the raw action a_t for the next observation) from the exported
+    policy's output ``out``: raw actions, or targets
+    ``default + scale * ((1 - w) clip(a_t) + w clip(a_(t-1)))`` inverted for a_t (exact while
+    |a_t| < clip)."""
+    previous = np.clip(last_action, -clip, clip)
+    if out_is_action:
+        return default + scale * ((1.0 - weight) * np.clip(out, -clip, clip) + weight * previous), out
+    return out, ((out - default) / scale - weight * previous) / (1.0 - weight)
 
 
 def _fallen(data, trunk: set[int], ground: int, max_tilt: float) -> bool:
