@@ -30,9 +30,10 @@ def actions_to_targets_kernel(
     action; launch dim (num_envs, joint_count)."""
     env, j = wp.tid()
     a = wp.clamp(actions[env, j], -action_clip, action_clip)
-    a_prev = wp.clamp(actions_prev[env, j], -action_clip, action_clip)
-    blended = (1.0 - previous_weight) * a + previous_weight * a_prev
-    joint_targets[env, j] = default_joint_pos[j] + joint_action_scale[j] * blended
+    if previous_weight > 0.0:
+        a_prev = wp.clamp(actions_prev[env, j], -action_clip, action_clip)
+        a = (1.0 - previous_weight) * a + previous_weight * a_prev
+    joint_targets[env, j] = default_joint_pos[j] + joint_action_scale[j] * a
 
 
 @wp.kernel

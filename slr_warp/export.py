@@ -10,13 +10,12 @@ where ``clip`` limits to [-action_clip, action_clip], ``joint_action_scale`` is 
 scale (one value for all joints with the paper's control), ``w`` is the action filter's weight
 of the previous action ``a_prev`` (0 with the paper's control), read from the newest
 observation's last-action block, and ``mean`` is the actor's deterministic action:
-``actor([o_t, encoder(o^H)])`` for SLR and
-the latent methods (implicit: the student phi(o^H); explicit: the estimator; HIM: [v~, z];
-combined methods: the concatenation) and ``actor(o_t)`` for plain PPO. The critic, the SLR
-transition model, the implicit teacher and HIM's target encoder and prototypes are left out:
-nothing privileged can reach the exported graph. With
-``raw_actions=True`` the module returns ``mean`` itself (B, 12), the quantity that the next
-observation's "last action" block holds.
+``actor([o_t, encoder(o^H)])`` for SLR and the latent methods (implicit: the student
+phi(o^H); explicit: the estimator; HIM: [v~, z]; combined methods: the concatenation) and
+``actor(o_t)`` for plain PPO. The critic, the SLR transition model, the implicit teacher and
+HIM's target encoder and prototypes are left out: nothing privileged can reach the exported
+graph. With ``raw_actions=True`` the module returns ``mean`` itself (B, 12), the quantity that
+the next observation's "last action" block holds.
 
 ``export_policy`` writes ``<name>.pt``, ``<name>.onnx`` and ``<name>.json`` (joint orders, SDK
 index maps, default pose, observation layout and scales, gains, rates); the JSON text is also
@@ -59,9 +58,18 @@ OBSERVATION_LAYOUT: tuple[tuple[str, int, str], ...] = (
     ("commands", 3, "commanded vx, vy (m/s) and yaw rate (rad/s) x scale"),
     ("joint_pos", 12, "joint position minus default_joint_pos (rad) x scale, tree order"),
     ("joint_vel", 12, "joint velocity (rad/s) x scale, tree order"),
-    ("last_action", 12, "previous raw policy action (before clip and scale), tree order"),
+    ("last_action", 12, "previous raw policy action a_(t-1) (before clip and scale), tree order; from "
+                        "joint targets: a_t = ((target - default_joint_pos) / joint_action_scale - "
+                        "action_filter * clip(a_(t-1))) / (1 - action_filter)"),
 )
 """Blocks of o_t in order: (name, size, meaning); 45 values in all."""
+
+
+TARGET_RULE = (
+    "targets = default_joint_pos + joint_action_scale * ((1 - action_filter) * clip(a_t) + action_filter * "
+    "clip(a_(t-1))) with clip(x) = clamp(x, -action_clip, action_clip) and a_(t-1) the last_action block of o_t"
+)
+"""How joint targets follow from the actions (the env's PD target, the exported module's output)."""
 
 
 def method_name(policy: nn.Module) -> str:
@@ -207,9 +215,14 @@ def policy_metadata(module: DeployablePolicy, env_cfg: EnvConfig) -> dict[str, A
         start = stop
     if start != module.obs_dim:
         raise ValueError(f"observation layout has {start} values, the policy reads {module.obs_dim}")
+    expected_scale = joint_action_scales(env_cfg)
+    if not (np.allclose(module.joint_action_scale.cpu().numpy(), expected_scale)
+            and module.action_filter == env_cfg.action_filter):
+        raise ValueError("the module's joint_action_scale / action_filter differ from env_cfg's: build it with "
+                         "DeployablePolicy.from_env_config(policy, env_cfg)")
     joint_count = go2.NUM_JOINTS
     return {
-        "format_version": 1,
+        "format_version": 2,
         "method": module.method,
         "input": {
             "name": INPUT_NAME, "shape": ["batch", module.history_length, module.obs_dim],
@@ -219,10 +232,8 @@ def policy_metadata(module: DeployablePolicy, env_cfg: EnvConfig) -> dict[str, A
         },
         "output": {
             "name": module.output_name, "shape": ["batch", module.action_dim], "dtype": "float32",
-            "meaning": "raw actions (before clip and scale), tree order" if module.raw_actions
-                       else "joint position targets (rad), tree order: default_joint_pos + "
-                            "joint_action_scale * ((1 - action_filter) * clip(action) + action_filter * "
-                            "clip(last_action)), clip to [-action_clip, action_clip]",
+            "meaning": ("raw actions a_t (before clip and scale), tree order; " if module.raw_actions
+                        else "joint position targets (rad), tree order; ") + TARGET_RULE,
         },
         "joint_names": list(go2.JOINT_NAMES),
         "sdk_joint_names": list(go2.SDK_JOINT_NAMES),
@@ -238,7 +249,8 @@ def policy_metadata(module: DeployablePolicy, env_cfg: EnvConfig) -> dict[str, A
         "observation_scales": _floats(scales),
         "observation_clip": float(env_cfg.observations.clip),
         "action_scale": float(env_cfg.action_scale),
-        "joint_action_scale": _floats(module.joint_action_scale.cpu().numpy()),
+        "joint_action_scale": _floats(expected_scale),
+        "hip_action_scale": float(env_cfg.hip_action_scale),
         "action_filter": module.action_filter,
         "action_clip": module.action_clip,
         "kp": [float(env_cfg.kp)] * joint_count,

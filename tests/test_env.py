@@ -261,12 +261,14 @@ def test_released_control_filters_and_scales_the_joint_targets():
     env.reset()
     a1 = torch.linspace(-2, 2, N * 12).reshape(N, 12)
     a2 = torch.linspace(1, -1, N * 12).reshape(N, 12)
-    default = torch.as_tensor(go2.DEFAULT_JOINT_POS, dtype=torch.float32)
+    default = torch.tensor(np.array(go2.DEFAULT_JOINT_POS), dtype=torch.float32)
     scale = torch.tensor([0.125, 0.25, 0.25] * 4)  # 0.25 rad per unit, hips at half
     _, _, done, _ = env.step(a1)
     assert not done.any()
-    first = wp.to_torch(env.joint_targets).clone()
-    torch.testing.assert_close(first, default + scale * 0.8 * a1)  # a_(t-1) = 0 after the reset
+    torch.testing.assert_close(env.obs_t[:, 33:], a1)  # the last-action block the export reads
+    reset = torch.tensor([True, False, True, False])
+    env.reset(reset)
     env.step(a2)
-    torch.testing.assert_close(wp.to_torch(env.joint_targets), default + scale * (0.8 * a2 + 0.2 * a1))
+    prev = torch.where(reset[:, None], torch.zeros_like(a1), a1)  # a_(t-1) = 0 after a reset
+    torch.testing.assert_close(wp.to_torch(env.joint_targets), default + scale * (0.8 * a2 + 0.2 * prev))
     assert env.kp.numpy().min() == env.kp.numpy().max() == 40.0  # evaluation copy: no randomisation

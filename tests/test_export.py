@@ -10,6 +10,7 @@ from slr_warp.algorithms.config import NetworkConfig
 from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic
 from slr_warp.envs.config import go2_env
 from slr_warp.envs.go2_env import observation_scales
+from slr_warp.evaluation.loading import EvaluationError
 from slr_warp.export import DeployablePolicy, export_policy, policy_metadata
 from slr_warp.robots import go2
 
@@ -112,6 +113,29 @@ def test_released_control_export_filters_with_the_history_and_loads_back(tmp_pat
         torch.testing.assert_close(loaded.act(history[:, -1], history), mean, atol=1e-4, rtol=0)
 
 
+def test_format_1_metadata_without_the_control_keys_still_loads(exported, tmp_path):
+    from slr_warp.evaluation.loading import load_actor
+
+    method, policy, paths = exported
+    meta = json.loads(paths["metadata"].read_text())
+    for key in ("joint_action_scale", "hip_action_scale", "action_filter"):
+        del meta[key]
+    meta["format_version"] = 1
+    old = tmp_path / "old.pt"
+    scripted = torch.jit.load(str(paths["torchscript"]))
+    torch.jit.save(scripted, str(old), _extra_files={"metadata.json": json.dumps(meta)})
+    loaded = load_actor(old)
+    assert (loaded.env_cfg.hip_action_scale, loaded.env_cfg.action_filter) == (1.0, 0.0)
+    history = _history(3, seed=5)
+    with torch.no_grad():
+        torch.testing.assert_close(loaded.act(history[:, -1], history), policy.act_inference(history[:, -1], history),
+                                   atol=1e-4, rtol=0)
+    meta["action_filter"] = 1.0
+    torch.jit.save(scripted, str(old), _extra_files={"metadata.json": json.dumps(meta)})
+    with pytest.raises(EvaluationError, match="action_filter"):
+        load_actor(old)
+
+
 def test_raw_action_export_names_its_output(tmp_path):
     paths = export_policy(_policy("ppo"), go2_env(num_envs=1), tmp_path, name="raw", raw_actions=True)
     session = ort.InferenceSession(str(paths["onnx"]), providers=["CPUExecutionProvider"])
@@ -169,6 +193,8 @@ def test_metadata(exported):
     assert meta["default_joint_pos"] == [0.1, 0.8, -1.5, -0.1, 0.8, -1.5, 0.1, 1.0, -1.5, -0.1, 1.0, -1.5]
     assert meta["history_length"] == H and meta["observation_dim"] == O
     assert meta["action_scale"] == cfg.action_scale and meta["action_clip"] == cfg.action_clip
+    assert meta["joint_action_scale"] == [0.25] * 12 and meta["action_filter"] == 0.0
+    assert meta["hip_action_scale"] == 1.0 and meta["format_version"] == 2
     assert meta["kp"] == [cfg.kp] * 12 and meta["kd"] == [cfg.kd] * 12
     assert meta["effort_limit"] == [23.7, 23.7, 45.43] * 4
     assert meta["control_rate_hz"] == pytest.approx(50.0)

@@ -32,9 +32,12 @@ def test_actions_to_targets_matches_numpy():
     # the released code's control: hips at half scale, 0.8 a_t + 0.2 a_(t-1), both clipped first
     scale = np.tile(np.array([0.125, 0.25, 0.25], np.float32), 4)
     expected = default + scale * (0.8 * np.clip(actions, -100, 100) + 0.2 * np.clip(actions_prev, -100, 100))
-    np.testing.assert_allclose(targets(actions, actions_prev, default, scale, 100.0, 0.2), expected, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(
+        targets(actions, actions_prev, default, scale, 100.0, 0.2), expected, rtol=1e-5, atol=1e-6
+    )
     # hand-worked: a_t = 1, a_(t-1) = -1 on a hip -> 0.1 + 0.125 * (0.8 - 0.2) = 0.175
-    one = targets(np.ones((1, J), np.float32), -np.ones((1, J), np.float32), np.full(J, 0.1, np.float32), scale, 100.0, 0.2)
+    ones = np.ones((1, J), np.float32)
+    one = targets(ones, -ones, np.full(J, 0.1, np.float32), scale, 100.0, 0.2)
     assert abs(one[0, 0] - 0.175) < 1e-6 and abs(one[0, 1] - 0.25) < 1e-6
 
 

@@ -70,8 +70,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("kp", "kd"):
         value = getattr(args, name)
         if value is not None:
-            if not value > 0.0:
-                print(f"error: --{name} must be > 0, got {value}", file=sys.stderr)
+            if not 0.0 < value < float("inf"):
+                print(f"error: --{name} must be a finite number > 0, got {value}", file=sys.stderr)
                 return 2
             setattr(cfg.env, name, value)
     if args.max_iterations is not None:

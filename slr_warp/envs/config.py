@@ -303,7 +303,7 @@ def validate(cfg: EnvConfig) -> None:
         raise ValueError(f"sim_dt must be > 0 and decimation >= 1, got {cfg.sim_dt}, {cfg.decimation}")
     if cfg.decimation % 2:
         raise ValueError("decimation must be even: the state double-buffer swaps once per substep")
-    if not (cfg.kp > 0.0 and cfg.kd > 0.0):
+    if not (0.0 < cfg.kp < math.inf and 0.0 < cfg.kd < math.inf):
         raise ValueError(f"kp and kd must be > 0 (N m/rad, N m s/rad), got {cfg.kp}, {cfg.kd}")
     if not cfg.hip_action_scale > 0.0:
         raise ValueError(
@@ -312,6 +312,11 @@ def validate(cfg: EnvConfig) -> None:
     if not 0.0 <= cfg.action_filter < 1.0:
         raise ValueError(
             f"action_filter (the weight of a_(t-1)) must lie in [0, 1), got {cfg.action_filter}"
+        )
+    if cfg.action_filter > 0.0 and cfg.observations.clip < cfg.action_clip:
+        raise ValueError(
+            f"the action filter reads a_(t-1) from the observation: observations.clip ({cfg.observations.clip}) "
+            f"must be >= action_clip ({cfg.action_clip})"
         )
     if cfg.observations.history_length < 1:
         raise ValueError("observations.history_length must be >= 1")

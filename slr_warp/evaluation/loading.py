@@ -17,10 +17,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
-from slr_warp.envs.config import EnvConfig, go2_env
+from slr_warp.envs.config import EnvConfig, go2_env, validate
+from slr_warp.envs.go2_env import joint_action_scales
 from slr_warp.runners import checkpoint as ckpt
 from slr_warp.runners.config import TrainConfig, from_dict
 
@@ -100,7 +102,7 @@ class LoadedActor:
         act: (obs (N, 45), history (N, H, 45)) -> raw actions (N, 12), the env's action input.
         method: ``"slr"`` or ``"ppo"``.
         env_cfg: the env config the policy was trained with (a default Go2 config with the
-            exported action settings for TorchScript files).
+            exported action settings and PD gains for TorchScript files).
         source: the loaded file.
         policy: the actor-critic module (checkpoints only, else None).
         train_cfg: the run's config (checkpoints only, else None).
@@ -144,19 +146,27 @@ def _load_torchscript(path: Path, device: str | torch.device) -> LoadedActor:
         )
     env_cfg = go2_env(num_envs=1)
     base_scale = float(meta["action_scale"])
-    scale = torch.tensor(meta.get("joint_action_scale", [base_scale] * ACTION_DIM), dtype=torch.float32, device=device)
-    hip = [i for i, name in enumerate(meta["joint_names"]) if name.endswith("_hip_joint")]
+    joint_scale = meta.get("joint_action_scale", [base_scale] * ACTION_DIM)  # format 1: one scale
     weight = float(meta.get("action_filter", 0.0))
     env_cfg = dataclasses.replace(
         env_cfg,
         kp=float(meta["kp"][0]),
         kd=float(meta["kd"][0]),
         action_scale=base_scale,
-        hip_action_scale=float(scale[hip[0]]) / base_scale,
+        hip_action_scale=float(meta.get("hip_action_scale", 1.0)),
         action_filter=weight,
         action_clip=float(meta["action_clip"]),
         observations=dataclasses.replace(env_cfg.observations, history_length=int(meta["history_length"])),
     )
+    try:
+        validate(env_cfg)
+    except ValueError as exc:
+        raise EvaluationError(f"'{path}' has unusable action settings: {exc}") from exc
+    if not np.allclose(joint_action_scales(env_cfg), joint_scale):
+        raise EvaluationError(
+            f"'{path}': joint_action_scale {joint_scale} is not action_scale x hip_action_scale on the hips"
+        )
+    scale = torch.tensor(joint_scale, dtype=torch.float32, device=device)
     default = torch.tensor(meta["default_joint_pos"], dtype=torch.float32, device=device)
     clip = float(meta["action_clip"])
     raw = meta["output"]["name"] == "actions"

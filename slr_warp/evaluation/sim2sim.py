@@ -4,7 +4,8 @@ The robot is our ``assets/go2/go2.xml`` with a ground plane added (friction 1.0,
 ground); the policy runs at 1 / (sim_dt * decimation) Hz (50 Hz) and a PD law
 ``tau = clip(Kp (q_target - q) - Kd qdot, -effort_limit, effort_limit)`` at 1 / sim_dt (200 Hz),
 applied as generalised joint forces, with the gains, scales and rates of the policy's
-metadata JSON. The observation is built as ``Go2Env`` builds it (no noise): base angular
+metadata JSON; the targets follow the actions by the metadata's rule (per-joint action scale,
+action filter). The observation is built as ``Go2Env`` builds it (no noise): base angular
 velocity in the base frame, projected gravity, scaled commands, joint positions minus default,
 joint velocities, previous raw action; the history starts filled with the first observation.
 The robot starts at the spawn height with the default pose facing +x; a fall is a trunk
@@ -104,6 +105,8 @@ def run_sim2sim(onnx_path: str | Path, protocol: Sim2SimProtocol = Sim2SimProtoc
     history_length = int(meta["history_length"])
     scale = np.asarray(meta.get("joint_action_scale", [meta["action_scale"]] * 12), dtype=np.float64)
     weight, clip = float(meta.get("action_filter", 0.0)), float(meta["action_clip"])
+    if not 0.0 <= weight < 1.0:
+        raise ValueError(f"{onnx_path}: action_filter must lie in [0, 1), the metadata says {weight}")
     command = np.asarray(protocol.command, dtype=np.float64)
     trunk = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name) for name in TRUNK_GEOMS}
     ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
