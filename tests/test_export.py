@@ -15,7 +15,10 @@ from slr_warp.export import DeployablePolicy, export_policy, policy_metadata
 from slr_warp.robots import go2
 
 ort = pytest.importorskip("onnxruntime")
-pytestmark = pytest.mark.filterwarnings("ignore:`torch.jit.load` is deprecated:DeprecationWarning")
+pytestmark = [
+    pytest.mark.filterwarnings("ignore:`torch.jit.load` is deprecated:DeprecationWarning"),
+    pytest.mark.filterwarnings("ignore:`torch.jit.save` is deprecated:DeprecationWarning"),
+]
 
 SMALL = NetworkConfig(
     actor_hidden_dims=(32, 16),
