@@ -144,7 +144,7 @@ def test_configured_pd_gains_are_the_nominal_that_the_factors_scale():
     r = drawn.cfg.randomization
     assert covers(drawn.kp.numpy().ravel() / 40.0, *r.kp_factor)
     assert covers(drawn.kd.numpy().ravel() / 1.0, *r.kd_factor)
-    with pytest.raises(ValueError, match="kp and kd must be > 0"):
+    with pytest.raises(ValueError, match="kp and kd must be finite and > 0"):
         build(num_envs=2, kd=0.0)
 
 

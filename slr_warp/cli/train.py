@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS
+from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, validate
 from slr_warp.runners.config import ALGORITHMS, train_config
 
 
@@ -68,12 +68,13 @@ def main(argv: list[str] | None = None) -> int:
     for name, value in CONTROLS[args.control].items():
         setattr(cfg.env, name, value)
     for name in ("kp", "kd"):
-        value = getattr(args, name)
-        if value is not None:
-            if not 0.0 < value < float("inf"):
-                print(f"error: --{name} must be a finite number > 0, got {value}", file=sys.stderr)
-                return 2
-            setattr(cfg.env, name, value)
+        if getattr(args, name) is not None:
+            setattr(cfg.env, name, getattr(args, name))
+    try:
+        validate(cfg.env)
+    except ValueError as exc:
+        print(f"error: the environment config cannot run: {exc}", file=sys.stderr)
+        return 2
     if args.max_iterations is not None:
         cfg.runner.max_iterations = args.max_iterations
     if args.save_interval is not None:

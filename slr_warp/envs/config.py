@@ -304,7 +304,7 @@ def validate(cfg: EnvConfig) -> None:
     if cfg.decimation % 2:
         raise ValueError("decimation must be even: the state double-buffer swaps once per substep")
     if not (0.0 < cfg.kp < math.inf and 0.0 < cfg.kd < math.inf):
-        raise ValueError(f"kp and kd must be > 0 (N m/rad, N m s/rad), got {cfg.kp}, {cfg.kd}")
+        raise ValueError(f"kp and kd must be finite and > 0 (N m/rad, N m s/rad), got {cfg.kp}, {cfg.kd}")
     if not cfg.hip_action_scale > 0.0:
         raise ValueError(
             f"hip_action_scale must be > 0 (1: the paper, 0.5: the released code), got {cfg.hip_action_scale}"
