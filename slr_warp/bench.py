@@ -173,32 +173,37 @@ def _captured_rollout(runner, steps: int, num_envs: int, device: str) -> dict:
         return {"captured_policy_error": f"{type(exc).__name__}: {exc}"[:2000]}
 
 
-def solver_sweep(num_envs: int, device: str, steps: int, terrain: str, settings: list[tuple[int, int]],
-                 algo: str = "slr") -> list[dict]:
-    """Physics-only rate for each (iterations, ls_iterations) cap of MuJoCo-Warp's solver.
+def solver_sweep(num_envs: int, device: str, steps: int, terrain: str,
+                 settings: list[tuple[int, int] | tuple[int, int, int]], algo: str = "slr") -> list[dict]:
+    """Physics-only rate for each (iterations, ls_iterations[, ccd_iterations]) cap of MuJoCo-Warp.
 
     One env is built; for every setting the solver's options are changed in place and the
     ``decimation`` substeps are captured again. Alongside the rate it reports how many solver
-    iterations the worlds took on the last substep (mean and max over worlds) and the share of
-    worlds that stopped at the cap: whether a lower cap leaves the solution unconverged.
+    iterations the worlds took on the last substep (mean and max over worlds), the share of
+    worlds that stopped at the cap (whether a lower cap leaves the solution unconverged) and the
+    contacts of the last substep. The third value caps the narrowphase's GJK / EPA iterations
+    (MuJoCo's ``ccd_iterations``, 35 by default), which the heightfield pairs run per prism.
     """
     _, env, _ = _landed_env(num_envs, device, terrain, algo)
     opt = env.solver.mjw_model.opt
-    default = (opt.iterations, opt.ls_iterations)
+    default = (opt.iterations, opt.ls_iterations, opt.ccd_iterations)
     out = []
     try:
-        for iterations, ls_iterations in settings:
-            opt.iterations, opt.ls_iterations = int(iterations), int(ls_iterations)
+        for setting in settings:
+            iterations, ls_iterations = int(setting[0]), int(setting[1])
+            ccd = int(setting[2]) if len(setting) > 2 else default[2]
+            opt.iterations, opt.ls_iterations, opt.ccd_iterations = iterations, ls_iterations, ccd
             rate = _physics_rate(env, steps)
             niter = env.solver.mjw_data.solver_niter.numpy()
             out.append({
-                "num_envs": num_envs, "terrain": terrain, "iterations": int(iterations),
-                "ls_iterations": int(ls_iterations), "physics_steps_per_s": rate,
+                "num_envs": num_envs, "terrain": terrain, "iterations": iterations,
+                "ls_iterations": ls_iterations, "ccd_iterations": ccd, "physics_steps_per_s": rate,
                 "solver_niter_mean": float(niter.mean()), "solver_niter_max": int(niter.max()),
                 "share_at_cap": float((niter >= iterations).mean()),
+                "contacts_per_world": float(env.solver.mjw_data.nacon.numpy()[0]) / num_envs,
             })
     finally:
-        opt.iterations, opt.ls_iterations = default
+        opt.iterations, opt.ls_iterations, opt.ccd_iterations = default
     return out
 
 
@@ -284,8 +289,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--profile", action="store_true", help="also time every GPU kernel of an eager env step")
     p.add_argument("--captured", choices=CAPTURED_CHOICES, default="both",
                    help="CUDA graph timings on the last size: policy step, minibatch update, both or none")
-    p.add_argument("--solver-sweep", nargs="+", default=None, metavar="IT,LS",
-                   help="only time the physics for these solver caps, e.g. 10,20 4,10 2,6")
+    p.add_argument("--solver-sweep", nargs="+", default=None, metavar="IT,LS[,CCD]",
+                   help="only time the physics for these solver caps, e.g. 10,20 4,10 10,20,8 (CCD: the "
+                   "narrowphase's GJK/EPA iterations, MuJoCo's 35 by default)")
     args = p.parse_args(argv)
     device = resolve_device(args.device)
     results = {"device": device_name(device), "date": time.strftime("%Y-%m-%d"), "command": " ".join(sys.argv), "runs": []}
@@ -311,16 +317,19 @@ def _write_json(path: str | None, results: dict) -> None:
             json.dump(results, f, indent=2)
 
 
-def _parse_caps(items: list[str]) -> list[tuple[int, int]]:
+def _parse_caps(items: list[str]) -> list[tuple[int, ...]]:
     caps = []
     for item in items:
         try:
-            it, ls = (int(v) for v in item.split(","))
+            values = tuple(int(v) for v in item.split(","))
         except ValueError:
-            raise SystemExit(f"--solver-sweep takes ITERATIONS,LS_ITERATIONS pairs such as 10,20; got {item!r}")
-        if it < 1 or ls < 1:
+            values = ()
+        if len(values) not in (2, 3):
+            raise SystemExit(f"--solver-sweep takes ITERATIONS,LS_ITERATIONS[,CCD_ITERATIONS] such as 10,20 or "
+                             f"10,20,8; got {item!r}")
+        if min(values) < 1:
             raise SystemExit(f"--solver-sweep caps must be >= 1, got {item!r}")
-        caps.append((it, ls))
+        caps.append(values)
     return caps
 
 
@@ -332,11 +341,13 @@ def _main_sweep(args, device: str, results: dict) -> int:
             results["solver_sweep"] += solver_sweep(n, device, args.steps, terrain, caps, args.algo)
             _write_json(args.json, results)
     print(f"Device: {results['device']} ({results['date']})\n")
-    print("| terrain | envs | iterations | ls_iterations | physics env-steps/s | solver iterations mean / max | worlds at cap |")
-    print("|" + "---|" * 7)
+    print("| terrain | envs | iterations | ls_iterations | ccd_iterations | physics env-steps/s "
+          "| solver iterations mean / max | worlds at cap | contacts per world |")
+    print("|" + "---|" * 9)
     for r in results["solver_sweep"]:
-        print(f"| {r['terrain']} | {r['num_envs']} | {r['iterations']} | {r['ls_iterations']} | {r['physics_steps_per_s']:,.0f} | "
-              f"{r['solver_niter_mean']:.2f} / {r['solver_niter_max']} | {100 * r['share_at_cap']:.1f}% |")
+        print(f"| {r['terrain']} | {r['num_envs']} | {r['iterations']} | {r['ls_iterations']} | {r['ccd_iterations']} | "
+              f"{r['physics_steps_per_s']:,.0f} | {r['solver_niter_mean']:.2f} / {r['solver_niter_max']} | "
+              f"{100 * r['share_at_cap']:.1f}% | {r['contacts_per_world']:.2f} |")
     return 0
 
 

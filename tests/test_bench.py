@@ -38,19 +38,25 @@ def test_solver_sweep_restores_the_caps_and_reports_iterations(tmp_path, capsys)
 
     from slr_warp.bench import solver_sweep
 
-    runs = solver_sweep(4, "cpu", 2, "plane", [(10, 20), (1, 3)])
-    assert [(r["iterations"], r["ls_iterations"]) for r in runs] == [(10, 20), (1, 3)]
+    runs = solver_sweep(4, "cpu", 2, "plane", [(10, 20), (1, 3), (10, 20, 4)])
+    assert [(r["iterations"], r["ls_iterations"], r["ccd_iterations"]) for r in runs] == [
+        (10, 20, 35), (1, 3, 35), (10, 20, 4)]  # 35: MuJoCo's default CCD cap, kept unless given
     for r in runs:
         assert r["physics_steps_per_s"] > 0
         # no world can take more iterations than its cap, and at cap 1 every world stops there
         assert 0 < r["solver_niter_mean"] <= r["solver_niter_max"] <= r["iterations"]
+        # landed robots stand on the plane: at least the four feet touch it in every world
+        assert 4.0 <= r["contacts_per_world"] <= 32.0
     assert runs[1]["solver_niter_max"] == 1 and runs[1]["share_at_cap"] == 1.0
-    with pytest.raises(SystemExit, match="ITERATIONS,LS_ITERATIONS"):
-        main(["--device", "cpu", "--solver-sweep", "10"])
+    for bad in ("10", "10,20,8,1", "10,x", "10,20,0"):
+        with pytest.raises(SystemExit, match="--solver-sweep"):
+            main(["--device", "cpu", "--solver-sweep", bad])
     out = tmp_path / "sweep.json"
-    assert main(["--device", "cpu", "--num-envs", "2", "--steps", "2", "--solver-sweep", "3,6", "--json", str(out)]) == 0
-    (row,) = json.loads(out.read_text())["solver_sweep"]
-    assert (row["iterations"], row["ls_iterations"]) == (3, 6)
+    assert main(["--device", "cpu", "--num-envs", "2", "--steps", "2", "--solver-sweep", "3,6", "2,4,8",
+                 "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())["solver_sweep"]
+    assert [(r["iterations"], r["ls_iterations"], r["ccd_iterations"]) for r in rows] == [(3, 6, 35), (2, 4, 8)]
+    assert "| ccd_iterations |" in capsys.readouterr().out
 
 
 def test_captured_timings_are_chosen_by_name(capsys):
