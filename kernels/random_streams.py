@@ -18,14 +18,19 @@ SITE_ACTUATION = wp.constant(5)
 SITE_PUSH = wp.constant(6)
 SITE_FORCE = wp.constant(7)
 
+# hash multipliers, typed uint32 so the generated code does not narrow them through int32
+_MUL_SEED = wp.constant(wp.uint32(2654435761))
+_MUL_COUNTER = wp.constant(wp.uint32(2246822519))
+_MUL_SITE = wp.constant(wp.uint32(3266489917))
+
 
 @wp.func
 def stream_seed(seed: int, counter: int, site: int) -> int:
     """32-bit seed of draw ``site`` at call ``counter`` (multiply-xorshift hash, wrapping uint32)."""
-    h = wp.uint32(seed) * wp.uint32(2654435761)
-    h = h ^ (wp.uint32(counter) * wp.uint32(2246822519))
-    h = h ^ (wp.uint32(site) * wp.uint32(3266489917))
+    h = wp.uint32(seed) * _MUL_SEED
+    h = h ^ (wp.uint32(counter) * _MUL_COUNTER)
+    h = h ^ (wp.uint32(site) * _MUL_SITE)
     h = h ^ (h >> wp.uint32(15))
-    h = h * wp.uint32(2246822519)
+    h = h * _MUL_COUNTER
     h = h ^ (h >> wp.uint32(13))
     return wp.int32(h)

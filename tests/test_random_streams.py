@@ -27,6 +27,25 @@ def seeds(seed, counters, sites):
     return out.numpy().copy()
 
 
+def numpy_stream_seed(seed, counters, sites):
+    """The hash re-computed in NumPy uint32 arithmetic (wrapping), read back as int32."""
+    with np.errstate(over="ignore"):
+        h = np.array([seed], np.int32).view(np.uint32) * np.uint32(2654435761)
+        h = h ^ (np.asarray(counters, np.int32).view(np.uint32) * np.uint32(2246822519))
+        h = h ^ (np.asarray(sites, np.int32).view(np.uint32) * np.uint32(3266489917))
+        h = h ^ (h >> np.uint32(15))
+        h = h * np.uint32(2246822519)
+        h = h ^ (h >> np.uint32(13))
+    return h.astype(np.uint32).view(np.int32)
+
+
+def test_stream_seed_matches_a_numpy_uint32_hash():
+    counters = np.array([0, 1, 7, 123456, 2**31 - 1, 5, 5])
+    sites = np.array([1, 2, 3, 4, 5, 6, 7])
+    for seed in (0, 5, 2**31 - 1, -3):
+        np.testing.assert_array_equal(seeds(seed, counters, sites), numpy_stream_seed(seed, counters, sites))
+
+
 def test_streams_are_reproducible_and_distinct():
     counters = np.repeat(np.arange(2000), 7)
     sites = np.tile(np.arange(1, 8), 2000)
