@@ -191,3 +191,77 @@ def test_custom_extension_plugs_in():
     assert ext.weight.item() < 2.0  # the shared optimiser stepped the extension's parameter
     assert ppo.state_dict()["extensions"] == {"toy": {"calls": 4}}
     assert storage.step == 0  # update clears the rollout
+
+
+class _FixedEvaluation(torch.nn.Module):
+    """A policy whose ``evaluate`` returns fixed log-probs, values and entropies, so that the
+    ratio and every loss term are known numbers."""
+
+    def __init__(self, log_prob, value, entropy, mean, std):
+        super().__init__()
+        self.bias = torch.nn.Parameter(torch.zeros(()))  # something for the optimiser to step
+        self.fixed = (log_prob, value, entropy, mean, std)
+
+    def evaluate(self, obs, history, actions, privileged=None):
+        from slr_warp.algorithms.networks import PolicyEvaluation
+
+        log_prob, value, entropy, mean, std = self.fixed
+        return PolicyEvaluation(log_prob + self.bias, entropy + 0 * self.bias, value + self.bias, mean, std)
+
+
+def _batch(advantages, old_values, returns, old_log_prob, mean, std):
+    from slr_warp.algorithms.storage import Batch
+
+    b = len(advantages)
+    zeros = torch.zeros(b)
+    return Batch(obs=torch.zeros(b, OBS), history=None, next_history=None, actions=torch.zeros(b, ACT),
+                 old_log_prob=old_log_prob, old_values=old_values, old_mean=mean, old_std=std,
+                 returns=returns, advantages=advantages, rewards=zeros, dones=zeros, time_outs=zeros)
+
+
+def test_ppo_loss_by_hand():
+    # ratios 1.5, 0.5, 1.0 with advantages +1, -2, +0.5 and clip 0.2:
+    # surrogate = mean(max(-A r, -A clip(r))) = mean(-1.2, 1.6, -0.5) = -0.1 / 3
+    # values 0.5, 0.1, -0.3 from old values 0 towards returns 1, 1, -1 (clipped to +-0.2):
+    # value loss = mean(max(0.25, 0.64), max(0.81, 0.81), max(0.49, 0.64)) = 2.09 / 3
+    cfg = _cfg("ppo")
+    ppo = build_algorithm(cfg, OBS, ACT, HIST)
+    mean, std = torch.zeros(3, ACT), torch.ones(3, ACT)
+    old_log_prob = torch.tensor([-1.0, -2.0, -0.5])
+    log_prob = old_log_prob + torch.log(torch.tensor([1.5, 0.5, 1.0]))
+    ppo.policy = _FixedEvaluation(log_prob, torch.tensor([0.5, 0.1, -0.3]), torch.tensor([1.0, 2.0, 3.0]), mean, std)
+    batch = _batch(torch.tensor([1.0, -2.0, 0.5]), torch.zeros(3), torch.tensor([1.0, 1.0, -1.0]),
+                   old_log_prob, mean, std)
+    loss, logs = ppo._ppo_loss(batch)
+    p = cfg.ppo
+    assert p.clip_param == 0.2 and p.use_clipped_value_loss
+    assert logs["surrogate"].item() == pytest.approx(-0.1 / 3, abs=1e-6)
+    assert logs["value"].item() == pytest.approx(2.09 / 3, abs=1e-6)
+    assert logs["entropy"].item() == pytest.approx(2.0)
+    assert logs["clip_fraction"].item() == pytest.approx(2 / 3)
+    assert logs["kl"].item() == pytest.approx(0.0)
+    assert loss.item() == pytest.approx(-0.1 / 3 + p.value_loss_coef * 2.09 / 3 - p.entropy_coef * 2.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("mode", ["batch", "minibatch", "none"])
+def test_minibatch_step_normalises_advantages(mode):
+    import dataclasses
+
+    cfg = _cfg("ppo")
+    cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, advantage_normalization=mode))
+    ppo = build_algorithm(cfg, OBS, ACT, HIST)
+    seen = []
+    real = ppo._ppo_loss
+
+    def recording(batch):
+        seen.append(batch.advantages.clone())
+        return real(batch)
+
+    ppo._ppo_loss = recording
+    adv = torch.tensor([1.0, 2.0, 6.0])
+    ppo.minibatch_step(_batch(adv, torch.zeros(3), torch.zeros(3), torch.zeros(3), torch.zeros(3, ACT),
+                              torch.ones(3, ACT)), torch.tensor(2.0), torch.tensor(4.0))
+    expected = {"batch": (adv - 2.0) / 4.0,  # the rollout's statistics, passed in
+                "minibatch": (adv - 3.0) / math.sqrt(7.0),  # this batch's: mean 3, unbiased var 7
+                "none": adv}[mode]
+    torch.testing.assert_close(seen[0], expected, atol=1e-6, rtol=0)
