@@ -141,3 +141,32 @@ def test_shift_actions():
     np.testing.assert_array_equal(prev2.numpy()[0], 5.0)
     np.testing.assert_array_equal(prev.numpy()[1], 0.0)
     np.testing.assert_array_equal(prev2.numpy()[1], 0.0)
+
+
+def test_base_speed_has_its_own_limit():
+    # max_base_speed 100 m/s applies to the 6 base dofs, max_joint_speed 1000 rad/s to the joints:
+    # 150 m/s on the base diverges, 150 rad/s on a joint does not, 999 rad/s on a joint does not either
+    q = standing(4)
+    qd = np.zeros((4, DOF), np.float32)
+    qd[0, 2] = 150.0  # base vz
+    qd[1, 4] = -150.0  # base angular velocity
+    qd[2, 6] = 150.0  # first joint
+    qd[3, 17] = 999.0  # last joint
+    g = np.tile([0.0, 0.0, -1.0], (4, 1)).astype(np.float32)
+    _, _, _, diverged, done, _, count = terminate(q, qd, g, [0] * 4, [3] * 4)
+    np.testing.assert_array_equal(diverged, [1, 1, 0, 0])
+    np.testing.assert_array_equal(done, [1, 1, 0, 0])
+    assert count == 2
+
+
+def test_shift_zero_only_zeroes_the_reset_worlds():
+    a = np.arange(36, dtype=np.float32).reshape(3, 12)
+    prev = wp.array(np.full((3, 12), 5.0, np.float32))
+    prev2 = wp.array(np.full((3, 12), 3.0, np.float32))
+    wp.launch(reset_k.shift_actions_kernel, dim=(3, 12),
+              inputs=[wp.array(a), wp.array(np.array([0, 1, 0], np.int32), dtype=wp.int32), 0],
+              outputs=[prev, prev2], device="cpu")
+    np.testing.assert_array_equal(prev.numpy()[[0, 2]], 5.0)  # untouched: no shift on a reset call
+    np.testing.assert_array_equal(prev2.numpy()[[0, 2]], 3.0)
+    np.testing.assert_array_equal(prev.numpy()[1], 0.0)
+    np.testing.assert_array_equal(prev2.numpy()[1], 0.0)
