@@ -57,7 +57,8 @@ def test_upright_base_sees_gravity_down():
     np.testing.assert_allclose(grav, np.tile([0, 0, -1.0], (N, 1)), atol=1e-7)
 
 
-def run_observation(joint_q, joint_qd, commands, last_actions, default, add_noise, counter=0, mask=None, only=0):
+def run_observation(joint_q, joint_qd, commands, last_actions, default, add_noise, counter=0, mask=None, only=0,
+                    clip=100.0):
     cfg = EnvConfig()
     scales, noise = observation_scales(cfg)
     _, _, _, ang_b, grav = run_base_state(joint_q, joint_qd)
@@ -68,7 +69,7 @@ def run_observation(joint_q, joint_qd, commands, last_actions, default, add_nois
         inputs=[
             wp.array(ang_b, dtype=wp.vec3), wp.array(grav, dtype=wp.vec3), wp.array(commands, dtype=wp.vec3),
             wp.array(joint_q.ravel()), wp.array(joint_qd.ravel()), wp.array(default), wp.array(last_actions),
-            COORD, DOF, wp.array(scales), wp.array(noise), int(add_noise), 100.0, 3,
+            COORD, DOF, wp.array(scales), wp.array(noise), int(add_noise), clip, 3,
             wp.array([counter], dtype=int), wp.array(mask, dtype=wp.int32), only,
         ],
         outputs=[obs], device="cpu",
@@ -88,6 +89,19 @@ def test_observation_layout_and_scales():
         joint_q[:, 7:] - default, 0.05 * joint_qd[:, 6:], last,
     ], axis=1)
     np.testing.assert_allclose(obs, expected, rtol=1e-5, atol=1e-6)
+
+
+def test_observation_is_clipped_symmetrically():
+    rng = np.random.default_rng(4)
+    joint_q, joint_qd = random_state(rng)
+    commands = rng.uniform(-1, 1, (N, 3)).astype(np.float32)
+    last = rng.uniform(-3, 3, (N, 12)).astype(np.float32)
+    default = np.zeros(12, np.float32)
+    free, *_ = run_observation(joint_q, joint_qd, commands, last, default, add_noise=False)
+    clipped, *_ = run_observation(joint_q, joint_qd, commands, last, default, add_noise=False, clip=0.5)
+    assert (np.abs(free) > 0.5).sum() > N * 10  # the clip bites on many entries, both signs
+    assert (free > 0.5).any() and (free < -0.5).any()
+    np.testing.assert_allclose(clipped, np.clip(free, -0.5, 0.5), atol=1e-7)
 
 
 def test_observation_noise_is_bounded_and_varies():
