@@ -27,16 +27,21 @@ def test_rough_grid_runs_without_nans_and_the_curriculum_moves_levels():
     assert np.all(np.abs(env.base_pos.numpy()[:, :2] - origins[:, :2]) <= 1.0 + 1e-5)
     generator = torch.Generator().manual_seed(0)
     levels_seen = [start]
+    dones = []
     for _ in range(3 * env.max_episode_steps + 2):
         obs, reward, done, _ = env.step(0.3 * torch.randn(env.num_envs, 12, generator=generator))
         assert torch.isfinite(obs).all() and torch.isfinite(reward).all()
         levels_seen.append(curriculum.levels.numpy().copy())
+        dones.append(done.cpu().numpy().astype(bool))
     assert env.diverged_worlds() == 0
     levels_seen = np.array(levels_seen)
     assert np.any(levels_seen != start), "the curriculum must change levels over resets"
     # levels move by at most one per reset (or jump to a random level only past the top)
     steps = np.abs(np.diff(levels_seen, axis=0))
     assert steps.max() <= 1
+    # a level changes only in the step where that env's episode ended
+    changed = steps > 0
+    assert not np.any(changed & ~np.array(dones)), "levels moved for envs that were not reset"
     assert env.mean_terrain_level() == pytest.approx(levels_seen[-1].mean(), abs=1e-5)
     # the base height above the terrain is measured against the heightfield, not z = 0
     assert np.all(np.abs(env.base_height.numpy()) < 0.6)
