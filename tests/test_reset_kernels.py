@@ -118,6 +118,13 @@ def test_reset_touches_only_done_worlds_and_samples_in_ranges():
     assert ratio.min() < 0.6 and ratio.max() > 1.4  # covers the range
     assert len(np.unique(ratio.round(5))) > 0.9 * ratio.size  # independent draws per joint
     assert np.all(np.abs(qd[r, :6]) <= 0.5) and np.all(qd[r, 6:] == 0.0)
+    # the draws cover their ranges: offsets in +-1 m, yaw in +-pi, base velocities in +-0.5
+    offset = q[r, :2] - origin[r, :2]
+    assert offset.min() < -0.7 and offset.max() > 0.7
+    yaw = 2.0 * np.arctan2(q[r, 5], q[r, 6])
+    yaw = (yaw + np.pi) % (2 * np.pi) - np.pi
+    assert yaw.min() < -2.0 and yaw.max() > 2.0
+    assert qd[r, :6].min() < -0.35 and qd[r, :6].max() > 0.35
 
 
 def test_reset_draws_are_reproducible():
