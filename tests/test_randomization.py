@@ -55,6 +55,11 @@ def test_model_samples_in_range_and_reach_the_solver(env):
     inertia = env.model.body_inertia.numpy().reshape(N, lay.body_stride, 3, 3)
     nominal_inertia = env.randomizer.nominal_inertia.numpy()
     np.testing.assert_allclose(inertia[:, 1], nominal_inertia[1] * (mass[:, 1] / nominal[1])[:, None, None], rtol=1e-5)
+    # the inverses Newton integrates with follow the drawn mass and inertia of every body
+    inv_mass = env.model.body_inv_mass.numpy().reshape(N, lay.body_stride)
+    np.testing.assert_allclose(inv_mass, 1.0 / mass, rtol=1e-5)
+    inv_inertia = env.model.body_inv_inertia.numpy().reshape(N, lay.body_stride, 3, 3)
+    np.testing.assert_allclose(inv_inertia, np.linalg.inv(inertia.astype(np.float64)), rtol=1e-4, atol=1e-6)
     com_model = env.model.body_com.numpy().reshape(N, lay.body_stride, 3)
     np.testing.assert_allclose(com_model[:, lay.base_body], env.randomizer.nominal_com.numpy()[lay.base_body] + com,
                                atol=1e-6)
@@ -127,13 +132,17 @@ def test_actuation_samples_in_range_and_only_reset_envs_resample(env):
     assert set(np.unique(delay)) == set(range(r.delay_steps[0], r.delay_steps[1] + 1))
     mask = np.zeros(N, bool)
     mask[::3] = True
-    env.step(torch.zeros(N, 12))
+    env.step(torch.full((N, 12), 0.5))  # targets away from the default pose
     env.reset(torch.as_tensor(mask))
     kp2, kd2, s2 = env.kp.numpy(), env.kd.numpy(), env.motor_strength.numpy()
     np.testing.assert_array_equal(kp2[~mask], kp[~mask])
     np.testing.assert_array_equal(kd2[~mask], kd[~mask])
     np.testing.assert_array_equal(s2[~mask], strength[~mask])
     assert np.all(kp2[mask] != kp[mask])
+    # the reset worlds' previous PD targets start at the default pose, the others keep theirs
+    prev, default = env.joint_targets_prev.numpy(), env.default_joint_pos.numpy()
+    np.testing.assert_allclose(prev[mask], np.tile(default, (mask.sum(), 1)), atol=1e-6)
+    assert np.all(np.abs(prev[~mask] - default) > 0.01)
 
 
 def test_configured_pd_gains_are_the_nominal_that_the_factors_scale():
