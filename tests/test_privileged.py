@@ -22,13 +22,13 @@ def test_privileged_kernel_matches_numpy():
     ground = 0.1 * feet[0, :, 0] + 0.2 * feet[0, :, 1]
     expected_h = feet[0, :, 2] - 0.02 - ground
 
-    def run(done, only_done):
+    def run(done, only_done, friction=-1.0):
         foot_height = wp.zeros((1, 4), dtype=float)
         out = wp.full((1, 10), -5.0, dtype=float)
         wp.launch(
             priv_k.privileged_kernel, dim=1,
             inputs=[wp.array(grid), 0.0, 0.0, 2.0, wp.array(feet, dtype=wp.vec3), 0.02, contact,
-                    wp.array([-1.0], dtype=float), 0.8, wp.array([0.25], dtype=float),
+                    wp.array([friction], dtype=float), 0.8, wp.array([0.25], dtype=float),
                     wp.array([done], dtype=wp.int32), only_done],
             outputs=[contact, foot_height, out],
         )
@@ -37,6 +37,11 @@ def test_privileged_kernel_matches_numpy():
     heights, e = run(done=0, only_done=0)
     np.testing.assert_allclose(heights, expected_h, atol=1e-6)
     np.testing.assert_allclose(e, [0.8, 0.25, *expected_h, 1, 0, 1, 0], atol=1e-6)
+    # a randomised friction (>= 0) is reported as drawn, not the nominal
+    _, e = run(done=0, only_done=0, friction=1.7)
+    assert e[0] == np.float32(1.7)
+    _, e = run(done=0, only_done=0, friction=0.0)
+    assert e[0] == 0.0
     # refresh after a reset: untouched unless reset, and then no contacts
     _, e = run(done=0, only_done=1)
     assert np.all(e == -5.0)
