@@ -25,7 +25,15 @@ def test_compare_two_methods_two_seeds(tmp_path):
     assert set(report["methods"]) == {"slr", "ppo"}
     for algo, entry in report["methods"].items():
         assert len(entry["checkpoints"]) == 2
-        assert entry["lvte [-1, 1]_mean"] >= 0 and entry["avte [-1, 1]_mean"] >= 0
+        # the table's figures are the mean and spread of the two seeds' own runs (1 eval seed each),
+        # and an untrained policy cannot track exactly
+        runs = entry["velocity"]["results"]["[-1, 1]"]["runs"]
+        assert [r["checkpoint"] for r in runs] == entry["checkpoints"]
+        for key in ("lvte", "avte"):
+            values = [r[key] for r in runs]
+            assert entry[f"{key} [-1, 1]_mean"] == pytest.approx(sum(values) / 2)
+            assert entry[f"{key} [-1, 1]_std"] == pytest.approx(abs(values[0] - values[1]) / 2)
+            assert min(values) > 0
     for algo in ("slr", "ppo"):
         for seed in (1, 2):
             assert (out / f"{algo}_s{seed}" / "model_1.pt").is_file()

@@ -162,9 +162,14 @@ def test_play_writes_a_usd_with_time_samples(checkpoints, exported, tmp_path, so
 def test_sim2sim(exported, checkpoints, tmp_path, capsys):
     assert main(["sim2sim", str(exported / "policy.onnx"), "--duration", "0.5", "--out-dir", str(tmp_path)]) == 0
     result = json.loads((tmp_path / "sim2sim.json").read_text())
-    assert isinstance(result["fell"], bool) and isinstance(result["walks"], bool)
     assert result["duration_s"] == pytest.approx(0.5) and 0.0 < result["elapsed_s"] <= 0.5 + 1e-9
-    assert result["commanded_distance_m"] == pytest.approx(0.25) and result["distance_m"] >= 0.0
+    assert result["commanded_distance_m"] == pytest.approx(0.25)  # 0.5 m/s held for 0.5 s
+    # the verdicts follow from the measured numbers
+    assert result["fell"] == (result["fall_time_s"] is not None)
+    assert abs(result["distance_along_command_m"]) <= result["distance_m"] + 1e-9
+    assert result["walks"] == (not result["fell"] and result["distance_along_command_m"] >= 0.5 * 0.25)
+    assert result["mean_speed_along_command"] == pytest.approx(result["distance_along_command_m"] / result["elapsed_s"])
+    assert 0.05 < result["mean_base_height_m"] < 0.6  # a Go2 base, standing or crouching, above the floor
     assert "MuJoCo:" in capsys.readouterr().out
     # a checkpoint is exported first
     assert main(["sim2sim", str(checkpoints["ppo"]), "--duration", "0.1", "--out-dir", str(tmp_path / "p")]) == 0

@@ -43,8 +43,9 @@ def test_training_writes_events_and_checkpoints_and_resumes_exactly(tmp_path, al
         for key in ("loss/surrogate", "loss/value", "loss/entropy", "train/learning_rate", "perf/env_steps_per_s"):
             assert key in scalars and scalars[key] == scalars[key]  # present and not NaN
         assert scalars["curriculum/max_command_x"] == pytest.approx(0.5)  # 16 steps: no check step yet
-    if algo == "slr":
-        assert "loss/slr/triplet" in history[0] or any(k.startswith("loss/slr/") for k in history[0])
+    slr_keys = {f"loss/slr/{k}" for k in ("triplet", "positive_distance", "negative_distance", "valid_fraction")}
+    assert (slr_keys <= set(history[0])) == (algo == "slr")
+    assert not any(k.startswith("loss/slr/") for k in history[0]) or algo == "slr"
     assert list(run.glob("events.out.tfevents.*")), "TensorBoard events must be written"
     assert (run / "model_1.pt").is_file() and (run / "model_2.pt").is_file()
     saved = json.loads((run / "config.json").read_text())
