@@ -76,10 +76,65 @@ def test_checkpoint_from_another_config_is_refused(tmp_path):
 def test_unreadable_checkpoint_is_a_clear_error(tmp_path):
     bad = tmp_path / "model_3.pt"
     bad.write_bytes(b"not a checkpoint")
-    with pytest.raises(ckpt.CheckpointError, match="not a readable"):
+    with pytest.raises(ckpt.CheckpointError, match="not a torch checkpoint file"):
         ckpt.read(bad)
     with pytest.raises(ckpt.CheckpointError, match="does not exist"):
         ckpt.read(tmp_path / "missing.pt")
+    with pytest.raises(ckpt.CheckpointError, match=r"is a folder: pass one of its model_N.pt checkpoints, e\.g\. .*model_3"):
+        ckpt.read(tmp_path)
+    torch.save(torch.zeros(3), tmp_path / "tensor.pt")
+    with pytest.raises(ckpt.CheckpointError, match="holds a Tensor"):
+        ckpt.read(tmp_path / "tensor.pt")
+
+
+def test_damaged_checkpoint_contents_are_a_clear_error(tmp_path):
+    cfg = small_config("ppo")
+    runner = make_runner(cfg, tmp_path / "a")
+    runner.learn(1)
+    state = ckpt.read(tmp_path / "a" / "model_1.pt")
+    del state["rng"]
+    ckpt.write_atomic(tmp_path / "no_rng.pt", state)
+    with pytest.raises(ckpt.CheckpointError, match="incomplete or damaged \\(no entry 'rng'\\)"):
+        make_runner(cfg, tmp_path / "b").load(tmp_path / "no_rng.pt")
+    state = ckpt.read(tmp_path / "a" / "model_1.pt")
+    state["config"] = "{not json"
+    ckpt.write_atomic(tmp_path / "bad_config.pt", state)
+    with pytest.raises(ckpt.CheckpointError, match="saved config is not valid JSON"):
+        make_runner(cfg, tmp_path / "c").load(tmp_path / "bad_config.pt")
+
+
+def test_cli_counts_must_be_positive_and_runs_are_not_overwritten(tmp_path, capsys):
+    base = ["--device", "cpu", "--num-envs", "2", "--terrain", "plane"]
+    for flag in ("--save-interval", "--max-iterations"):
+        assert train_main(base + [flag, "0", "--log-dir", str(tmp_path / "x")]) == 2
+        assert f"{flag} must be >= 1, got 0" in capsys.readouterr().err
+    run = tmp_path / "run"
+    assert train_main(base + ["--max-iterations", "1", "--log-dir", str(run)]) == 0
+    before = (run / "model_1.pt").read_bytes()
+    assert train_main(base + ["--max-iterations", "1", "--log-dir", str(run), "--algo", "ppo"]) == 2
+    assert "already holds a run's checkpoints (model_1.pt" in capsys.readouterr().err
+    assert (run / "model_1.pt").read_bytes() == before
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert train_main(base + ["--max-iterations", "1", "--log-dir", str(blocker / "run")]) == 2
+    assert f"cannot write the run to '{blocker / 'run'}'" in capsys.readouterr().err
+
+
+def test_stop_signal_interrupts_and_gives_the_shell_exit_code():
+    import os
+    import signal
+
+    from slr_warp.cli.signals import interrupt_on_stop_signals
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
+        with interrupt_on_stop_signals() as stop:
+            assert stop.exit_code is None
+            os.kill(os.getpid(), signal.SIGTERM)  # delivered to this (main) thread at once
+            for _ in range(1000):
+                pass
+    assert stop.exit_code == 128 + signal.SIGTERM == 143
+    assert signal.getsignal(signal.SIGTERM) is before  # the previous handler is back
 
 
 def test_cli_rejects_unknown_flags_and_missing_gpu(capsys):
@@ -177,7 +232,7 @@ def test_sigterm_to_a_background_run_writes_a_checkpoint(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 0, out
+    assert proc.returncode == 128 + signal.SIGTERM, out  # stopped, not finished: the shell sees 143
     stopped = re.search(r"interrupted at iteration (\d+): writing a checkpoint", out)
     assert stopped, out
     assert (run / f"model_{stopped.group(1)}.pt").exists() and int(stopped.group(1)) >= 2

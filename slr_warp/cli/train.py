@@ -42,11 +42,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def unwritable(folder: Path) -> str | None:
+    """Why files cannot be written into ``folder`` (created if missing), or None if they can."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".write_test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.num_envs < 1:
-        print("error: --num-envs must be >= 1", file=sys.stderr)
-        return 2
+    for flag, value in (("--num-envs", args.num_envs), ("--max-iterations", args.max_iterations),
+                        ("--save-interval", args.save_interval)):
+        if value is not None and value < 1:
+            print(f"error: {flag} must be >= 1, got {value}", file=sys.stderr)
+            return 2
     from slr_warp.envs.device import DeviceError, resolve_device
 
     try:
@@ -85,6 +99,15 @@ def main(argv: list[str] | None = None) -> int:
         log_dir = Path(args.log_dir) if args.log_dir else Path(args.resume).resolve().parent
     else:
         log_dir = Path(args.log_dir or f"runs/{args.algo}_{time.strftime('%Y%m%d_%H%M%S')}")
+        held = sorted(log_dir.glob("model_*.pt")) if log_dir.is_dir() else []
+        if held:
+            print(f"error: --log-dir {log_dir} already holds a run's checkpoints ({held[0].name}, ...): pass "
+                  f"--resume {log_dir}/model_N.pt to continue it, or another --log-dir for a new run", file=sys.stderr)
+            return 2
+    problem = unwritable(log_dir)
+    if problem:
+        print(f"error: cannot write the run to '{log_dir}': {problem}", file=sys.stderr)
+        return 2
     import torch
 
     torch.manual_seed(cfg.seed + rank)  # parameters come from rank 0; actions differ per rank
@@ -113,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     from slr_warp.cli.signals import interrupt_on_stop_signals
 
     try:
-        with interrupt_on_stop_signals():  # SIGINT / SIGTERM: checkpoint, then exit
+        with interrupt_on_stop_signals() as stop:  # SIGINT / SIGTERM: checkpoint, then exit
             runner.learn(remaining)
     except BaseException:
         if distributed is not None:
@@ -122,8 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     if distributed is not None:
         if runner.is_main:
             runner.writer.close()
-        distributed.exit(0)  # does not return
-    return 0
+        distributed.exit(stop.exit_code or 0)  # does not return
+    return stop.exit_code or 0  # 130 / 143 after a stop signal, like the shell, once the checkpoint is written
 
 
 if __name__ == "__main__":

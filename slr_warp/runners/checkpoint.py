@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -46,12 +47,21 @@ def write_text_atomic(path: Path, text: str) -> None:
 def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
     """Load a checkpoint written by :func:`write_atomic` (tensors and plain containers only)."""
     path = Path(path)
+    if path.is_dir():
+        found = sorted(path.glob("model_*.pt"), key=lambda p: p.stat().st_mtime)
+        hint = f", e.g. {found[-1]}" if found else " (this one holds none)"
+        raise CheckpointError(f"'{path}' is a folder: pass one of its model_N.pt checkpoints{hint}")
     if not path.is_file():
         raise CheckpointError(f"checkpoint '{path}' does not exist")
+    if not zipfile.is_zipfile(path):
+        raise CheckpointError(f"'{path}' is not a torch checkpoint file (torch.save writes a zip archive)")
     try:
-        return torch.load(path, map_location=map_location, weights_only=True)
+        state = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:  # corrupt file, foreign pickle, ...
         raise CheckpointError(f"'{path}' is not a readable slr-warp checkpoint: {exc}") from exc
+    if not isinstance(state, dict):
+        raise CheckpointError(f"'{path}' holds a {type(state).__name__}, not an slr-warp checkpoint (a dict)")
+    return state
 
 
 # Keys that may differ between a checkpoint's run and the run that resumes it.
@@ -62,7 +72,10 @@ def check_compatible(checkpoint: dict[str, Any], cfg) -> None:
     """Raise CheckpointError unless ``checkpoint`` was written by a run with the same config."""
     if "config" not in checkpoint:
         raise CheckpointError("checkpoint has no saved config: it was not written by slr-warp's trainer")
-    saved = json.loads(checkpoint["config"])
+    try:
+        saved = json.loads(checkpoint["config"])
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(f"the checkpoint's saved config is not valid JSON ({exc})") from exc
     defaults = to_dict(train_config(cfg.algo))
     diffs = [
         d for d in config_differences(saved, to_dict(cfg), defaults=defaults) if not d.startswith(RESUMABLE_CHANGES)

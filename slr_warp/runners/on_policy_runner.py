@@ -196,10 +196,15 @@ class OnPolicyRunner:
         """Resume from a checkpoint written by :meth:`save` for the same configuration."""
         state = ckpt.read(Path(path), map_location=self.device)
         ckpt.check_compatible(state, self.cfg)
-        self.alg.load_state_dict(state["algorithm"])
-        if self.is_main:  # the checkpoint holds rank 0's envs; other ranks keep their own
-            self.env.load_state_dict(state["env"])
-        torch.set_rng_state(state["rng"]["torch"].cpu())
-        if "cuda" in state["rng"] and self.device.type == "cuda":
-            torch.cuda.set_rng_state(state["rng"]["cuda"].cpu(), self.device)
-        self.iteration = int(state["iteration"])
+        try:
+            self.alg.load_state_dict(state["algorithm"])
+            if self.is_main:  # the checkpoint holds rank 0's envs; other ranks keep their own
+                self.env.load_state_dict(state["env"])
+            torch.set_rng_state(state["rng"]["torch"].cpu())
+            if "cuda" in state["rng"] and self.device.type == "cuda":
+                torch.cuda.set_rng_state(state["rng"]["cuda"].cpu(), self.device)
+            self.iteration = int(state["iteration"])
+        except (KeyError, RuntimeError, TypeError, ValueError, AttributeError) as exc:
+            missing = f"no entry {exc}" if isinstance(exc, KeyError) else str(exc).splitlines()[0]
+            raise ckpt.CheckpointError(f"'{path}' matches this configuration but its contents are incomplete or "
+                                       f"damaged ({missing}); resume from another checkpoint of the run") from exc
