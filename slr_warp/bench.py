@@ -14,15 +14,18 @@ import json
 import platform
 import sys
 import time
+from pathlib import Path
 
 import torch
 import warp as wp
 
 from slr_warp.algorithms.captured_update import CapturedUpdate
-from slr_warp.envs.device import resolve_device
+from slr_warp.cli.checks import number_problems, unwritable
+from slr_warp.envs.device import DeviceError, resolve_device
+from slr_warp.envs.terrain import TerrainSpecError, terrain_from_spec
 from slr_warp.envs.factory import make_env
 from slr_warp.runners.captured_act import CapturedAct
-from slr_warp.runners.config import train_config
+from slr_warp.runners.config import ALGORITHMS, train_config
 from slr_warp.runners.on_policy_runner import OnPolicyRunner
 
 
@@ -282,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", default="cuda")
     p.add_argument("--num-envs", type=int, nargs="+", default=[1024, 4096, 8192, 16384])
     p.add_argument("--terrain", nargs="+", default=["plane"])
-    p.add_argument("--algo", default="slr")
+    p.add_argument("--algo", default="slr", choices=sorted(ALGORITHMS))
     p.add_argument("--steps", type=int, default=200, help="env steps per timing")
     p.add_argument("--iterations", type=int, default=3, help="training iterations timed")
     p.add_argument("--json", default=None, help="write the results here")
@@ -293,7 +296,19 @@ def main(argv: list[str] | None = None) -> int:
                    help="only time the physics for these solver caps, e.g. 10,20 4,10 10,20,8 (CCD: the "
                    "narrowphase's GJK/EPA iterations, MuJoCo's 35 by default)")
     args = p.parse_args(argv)
-    device = resolve_device(args.device)
+    problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--steps": (args.steps, ">=1"),
+                                "--iterations": (args.iterations, ">=1")})
+    if args.json and unwritable(Path(args.json).resolve().parent):
+        problems.append(f"--json: cannot write to '{Path(args.json).resolve().parent}': "
+                        f"{unwritable(Path(args.json).resolve().parent)}")
+    if problems:
+        p.error("; ".join(problems))
+    try:
+        device = resolve_device(args.device)
+        for terrain in args.terrain:
+            terrain_from_spec(terrain)  # an unknown name or unreadable scene fails here, not after a size
+    except (DeviceError, TerrainSpecError) as exc:
+        p.error(str(exc))
     results = {"device": device_name(device), "date": time.strftime("%Y-%m-%d"), "command": " ".join(sys.argv), "runs": []}
     if args.solver_sweep:
         return _main_sweep(args, device, results)

@@ -29,9 +29,10 @@ import torch
 import warp as wp
 
 from slr_warp.cuda_graph import capture
-from slr_warp.envs.device import resolve_device
+from slr_warp.envs.device import DeviceError, resolve_device
 from slr_warp.envs.factory import make_env
-from slr_warp.runners.config import train_config
+from slr_warp.envs.terrain import TerrainSpecError
+from slr_warp.runners.config import ALGORITHMS, train_config
 from slr_warp.runners.on_policy_runner import OnPolicyRunner
 
 Part = tuple[str, Callable[[], object], Callable[[], contextlib.AbstractContextManager], str, bool]
@@ -93,14 +94,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", default="cuda")
     p.add_argument("--num-envs", type=int, default=1024)
     p.add_argument("--terrain", default="plane")
-    p.add_argument("--algo", default="slr")
+    p.add_argument("--algo", default="slr", choices=sorted(ALGORITHMS))
     p.add_argument("--json", default=None, help="write the results here")
     args = p.parse_args(argv)
-    device = resolve_device(args.device)
+    if args.num_envs < 1:
+        p.error(f"--num-envs must be >= 1, got {args.num_envs}")
+    try:
+        device = resolve_device(args.device)
+    except DeviceError as exc:
+        p.error(str(exc))
     if not device.startswith("cuda"):
         p.error("the capture probe needs a CUDA device (--device cuda): CUDA graphs are not captured on CPU")
     cfg = train_config(args.algo, num_envs=args.num_envs, terrain=args.terrain)
-    env = make_env(cfg, device)
+    try:
+        env = make_env(cfg, device)
+    except TerrainSpecError as exc:
+        p.error(str(exc))
     runner = OnPolicyRunner(env, cfg, log_dir="/tmp/slr_capture_probe")
     torch_device = env.obs_t.device
     out = {"device": torch.cuda.get_device_name(torch_device), "torch": torch.__version__, "warp": wp.__version__,

@@ -27,6 +27,9 @@ from pathlib import Path
 
 import warp as wp
 
+from slr_warp.envs.terrain import TerrainSpecError, terrain_from_spec
+from slr_warp.runners.config import ALGORITHMS
+
 FORMATS = {"cubin": (False,), "ptx": (True,), "both": (False, True)}
 
 
@@ -103,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
     p.add_argument("--arch", type=int, required=True, help="CUDA compute capability x10: 90 for H100/H200, 80 for A100")
     p.add_argument("--terrain", nargs="+", default=["rough", "plane"], help="terrains whose runs to cover")
-    p.add_argument("--algo", default="slr")
+    p.add_argument("--algo", default="slr", choices=sorted(ALGORITHMS))
     p.add_argument("--num-envs", type=int, default=8, help="worlds of the CPU warm-up (any small number)")
     p.add_argument("--format", choices=sorted(FORMATS), default="both", dest="formats")
     p.add_argument("--cache-dir", default=None, help="write here instead of Warp's kernel cache folder")
@@ -112,12 +115,17 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     archs = supported_archs()
     if not archs:
-        raise SystemExit("this Warp build has no NVRTC, so it cannot compile CUDA kernels without a GPU")
+        p.error("this Warp build has no NVRTC, so it cannot compile CUDA kernels without a GPU")
     if args.arch not in archs:
-        raise SystemExit(f"--arch {args.arch}: this Warp build compiles for {', '.join(map(str, archs))} "
-                         "(compute capability x10, e.g. 90 for H100/H200)")
+        p.error(f"--arch {args.arch}: this Warp build compiles for {', '.join(map(str, archs))} "
+                "(compute capability x10, e.g. 90 for H100/H200)")
     if args.num_envs < 1:
-        raise SystemExit(f"--num-envs must be >= 1, got {args.num_envs}")
+        p.error(f"--num-envs must be >= 1, got {args.num_envs}")
+    try:
+        for terrain in args.terrain:
+            terrain_from_spec(terrain)
+    except TerrainSpecError as exc:
+        p.error(str(exc))
     t0 = time.perf_counter()
     warm_up(args.terrain, args.num_envs, args.algo)
     t1 = time.perf_counter()

@@ -14,6 +14,9 @@ import argparse
 import sys
 import time
 from dataclasses import replace
+from pathlib import Path
+
+from slr_warp.cli.checks import unwritable
 
 from .config import GRID_TYPES, PRESETS, preset, validate_config
 from .mesh import MESH_SUFFIXES, PREVIEW_SUFFIXES
@@ -45,7 +48,7 @@ def parse_shares(text: str) -> dict[str, float]:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="slr-terrain", description="Generate a legged_gym-style terrain and write it as USD.",
+        prog="slr-terrain", description="Generate a legged_gym-style terrain and write it as USD.", allow_abbrev=False,
         epilog=f"terrain types: {', '.join(GRID_TYPES)}; presets: {', '.join(PRESETS)}")
     parser.add_argument("output", help="USD file to write (.usda text, .usdc or .usd binary)")
     parser.add_argument("--preset", default="rough", choices=sorted(PRESETS),
@@ -103,7 +106,13 @@ def main(argv: list[str] | None = None) -> int:
     _check_suffix(parser, args.output, USD_SUFFIXES, "output")
     _check_suffix(parser, args.mesh, MESH_SUFFIXES, "--mesh")
     _check_suffix(parser, args.preview, PREVIEW_SUFFIXES, "--preview")
+    if args.seed is not None and not 0 <= args.seed < 2**32:
+        parser.error(f"--seed must be in [0, 2**32), got {args.seed}")
     cfg = config_from_args(parser, args)
+    for flag, path in (("output", args.output), ("--mesh", args.mesh), ("--preview", args.preview)):
+        why = unwritable(Path(path).resolve().parent) if path else None
+        if why:
+            parser.error(f"{flag}: cannot write to '{Path(path).resolve().parent}': {why}")
 
     start = time.perf_counter()
     terrain = generate_terrain(cfg)

@@ -52,9 +52,15 @@ def test_no_matching_module_is_an_error():
         precompile.precompile(90, ["no_such_module"])
 
 
-def test_cli_rejects_an_arch_nvrtc_cannot_target():
-    with pytest.raises(SystemExit, match=r"--arch 91: this Warp build compiles for .*90"):
-        precompile.main(["--arch", "91"])
+def test_cli_rejects_bad_values_as_usage_errors(capsys):
+    for argv, message in ((["--arch", "91"], r"--arch 91: this Warp build compiles for .*90"),
+                          (["--arch", "90", "--num-envs", "0"], "--num-envs must be >= 1"),
+                          (["--arch", "90", "--terrain", "moon"], "unknown terrain 'moon'"),
+                          (["--arch", "90", "--algo", "dreamer"], "invalid choice: 'dreamer'")):
+        with pytest.raises(SystemExit) as exit_info:
+            precompile.main(argv)
+        assert exit_info.value.code == 2
+        assert re.search(message, capsys.readouterr().err)
 
 
 def test_cli_warms_up_a_trainer_and_compiles(tmp_path, capsys):

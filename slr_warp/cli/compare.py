@@ -124,9 +124,25 @@ def report_table(report: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from slr_warp.cli.checks import number_problems, unwritable
+
     args = build_parser().parse_args(argv)
-    if args.iterations < 1 or args.num_envs < 1 or not args.seeds:
-        print("error: --iterations and --num-envs must be >= 1 and --seeds non-empty", file=sys.stderr)
+    problems = number_problems({
+        "--iterations": (args.iterations, ">=1"), "--num-envs": (args.num_envs, ">=1"),
+        "--eval-envs": (args.eval_envs, ">=1"), "--eval-ranges": (args.eval_ranges, ">0"),
+        "--hold-s": (args.hold_s, ">0"), "--settle-s": (args.settle_s, ">=0"),
+        "--commands-per-env": (args.commands_per_env, ">=1"), "--steps-per-env": (args.steps_per_env, ">=1"),
+        "--final-window": (args.final_window, ">0"),
+    })
+    if args.settle_s >= args.hold_s:
+        problems.append(f"--settle-s ({args.settle_s}) must be shorter than --hold-s ({args.hold_s}): "
+                        "nothing would be measured")
+    why = unwritable(args.out)
+    if why:
+        problems.append(f"--out: cannot write to '{args.out}': {why}")
+    if problems:
+        for problem in problems:
+            print(f"error: {problem}", file=sys.stderr)
         return 2
     from slr_warp.envs.device import DeviceError
     from slr_warp.envs.factory import TerrainSpecError

@@ -228,6 +228,32 @@ def _input_errors() -> tuple[type[BaseException], ...]:
     return (EvaluationError, CheckpointError, TerrainSpecError, DeviceError, FileNotFoundError, ValueError)
 
 
+# option -> rule (see slr_warp.cli.checks), for whichever subcommand has it
+NUMBER_RULES = {
+    "num_envs": ">=1", "commands_per_env": ">=1", "hold": ">0", "settle": ">=0", "ranges": ">0", "trials": ">=1",
+    "speed": ">0", "time_limit": ">0", "spawn_offset": ">=0", "horizontal_scale": ">0", "max_points": ">=1",
+    "perplexity": ">0", "smooth": ">=1", "spacing": ">0", "duration": ">0",
+}
+
+
+def _input_problems(args: argparse.Namespace) -> list[str]:
+    """Out-of-range numbers and output folders that cannot be written, as messages."""
+    from slr_warp.cli.checks import number_problems, unwritable
+
+    values = {"--" + name.replace("_", "-"): (getattr(args, name), rule)
+              for name, rule in NUMBER_RULES.items() if hasattr(args, name)}
+    problems = number_problems(values)
+    outputs = [("--out-dir", getattr(args, "out_dir", None))]
+    out = getattr(args, "out", None)
+    if out:
+        outputs.append(("--out", str(Path(out).resolve().parent)))
+    for flag, folder in outputs:
+        why = unwritable(folder) if folder else None
+        if why:
+            problems.append(f"{flag}: cannot write to '{folder}': {why}")
+    return problems
+
+
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` and run one subcommand; 0 on success, 2 on bad input."""
     try:
@@ -240,6 +266,11 @@ def main(argv: list[str] | None = None) -> int:
         import warp as wp
 
         wp.config.log_level = logging.WARNING
+    problems = _input_problems(args)
+    if problems:
+        for problem in problems:
+            print(f"error: {problem}", file=sys.stderr)
+        return 2
     errors = _input_errors()
     try:
         if hasattr(args, "device"):

@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from slr_warp.cli.checks import unwritable
 from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, validate
 from slr_warp.runners.config import ALGORITHMS, train_config
 
@@ -40,18 +41,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="CUDA, one process: replay each PPO minibatch step as a CUDA graph (experimental)")
     p.add_argument("--headless", action="store_true", default=True, help="accepted for familiarity; always headless")
     return p
-
-
-def unwritable(folder: Path) -> str | None:
-    """Why files cannot be written into ``folder`` (created if missing), or None if they can."""
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / ".write_test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        return exc.strerror or str(exc)
-    return None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,41 @@
+"""Checks of command-line values shared by the tools, with messages that name the flag."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+# rule -> (test, wording)
+RULES = {
+    ">0": (lambda v: v > 0, "> 0"),
+    ">=0": (lambda v: v >= 0, ">= 0"),
+    ">=1": (lambda v: v >= 1, ">= 1"),
+}
+
+
+def number_problems(values: dict[str, tuple[object, str]]) -> list[str]:
+    """``{flag: (value, rule)}`` -> messages for the values that break their rule (None is skipped;
+    NaN and infinities always break it)."""
+    problems = []
+    for flag, (value, rule) in values.items():
+        if value is None:
+            continue
+        items = value if isinstance(value, (list, tuple)) else [value]
+        test, wording = RULES[rule]
+        bad = [v for v in items if not (math.isfinite(v) and test(v))]
+        if bad:
+            problems.append(f"{flag} must be finite and {wording}, got {bad[0]}")
+    return problems
+
+
+def unwritable(folder: str | Path) -> str | None:
+    """Why files cannot be written into ``folder`` (created if missing), or None if they can."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".write_test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    return None

@@ -1,0 +1,88 @@
+"""Bad values on the command line end in an error that names the flag, before any work starts."""
+
+import math
+
+import pytest
+
+from slr_warp import bench, capture_probe
+from slr_warp.cli.checks import number_problems, unwritable
+from slr_warp.cli.compare import main as compare_main
+from slr_warp.cli.evaluate import main as eval_main
+from slr_warp.terrains.cli import main as terrain_main
+
+
+def test_number_rules():
+    assert number_problems({"--a": (1, ">=1"), "--b": (0.0, ">=0"), "--c": (None, ">0"), "--d": ([1.0, 2.0], ">0")}) == []
+    assert number_problems({"--a": (0, ">=1")}) == ["--a must be finite and >= 1, got 0"]
+    assert number_problems({"--b": (-0.1, ">=0")}) == ["--b must be finite and >= 0, got -0.1"]
+    assert number_problems({"--c": (math.nan, ">0")}) == ["--c must be finite and > 0, got nan"]
+    assert number_problems({"--d": ([1.0, -2.0], ">0")}) == ["--d must be finite and > 0, got -2.0"]
+    assert number_problems({"--e": (math.inf, ">0")}) == ["--e must be finite and > 0, got inf"]
+
+
+def test_unwritable_folders(tmp_path):
+    assert unwritable(tmp_path / "new" / "deep") is None and (tmp_path / "new" / "deep").is_dir()
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert unwritable(blocker / "sub")  # a file where a folder should be
+    assert not list((tmp_path / "new" / "deep").iterdir())  # the probe file is gone
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["sim2sim", "p.onnx", "--duration", "0"], "--duration must be finite and > 0, got 0.0"),
+    (["sim2sim", "p.onnx", "--duration", "-1"], "--duration must be finite and > 0, got -1.0"),
+    (["terrain", "m.pt", "--horizontal-scale", "nan"], "--horizontal-scale must be finite and > 0, got nan"),
+    (["curves", "run", "--smooth", "0"], "--smooth must be finite and >= 1, got 0"),
+    (["velocity", "m.pt", "--ranges", "1", "-2"], "--ranges must be finite and > 0, got -2.0"),
+])
+def test_eval_rejects_out_of_range_numbers(argv, message, capsys):
+    assert eval_main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_eval_rejects_an_output_folder_it_cannot_write(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert eval_main(["export", "m.pt", "--out-dir", str(blocker / "x")]) == 2
+    assert f"--out-dir: cannot write to '{blocker / 'x'}'" in capsys.readouterr().err
+    assert eval_main(["curves", "run", "--out", str(blocker / "x" / "c.png")]) == 2
+    assert "--out: cannot write to" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--device", "cpu", "--num-envs", "0"], "--num-envs must be finite and >= 1, got 0"),
+    (["--device", "cpu", "--steps", "0"], "--steps must be finite and >= 1, got 0"),
+    (["--device", "cpu", "--terrain", "moon"], "unknown terrain 'moon'"),
+    (["--device", "gpu"], "unknown device 'gpu'"),
+    (["--device", "cpu", "--algo", "dreamer"], "invalid choice: 'dreamer'"),
+])
+def test_bench_usage_errors(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        bench.main(argv)
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_capture_probe_usage_errors(capsys):
+    for argv, message in ((["--num-envs", "0"], "--num-envs must be >= 1"), (["--device", "gpu"], "unknown device")):
+        with pytest.raises(SystemExit) as exit_info:
+            capture_probe.main(argv)
+        assert exit_info.value.code == 2
+        assert message in capsys.readouterr().err
+
+
+def test_compare_checks_its_evaluation_values(tmp_path, capsys):
+    assert compare_main(["--eval-envs", "0", "--out", str(tmp_path)]) == 2
+    assert "--eval-envs must be finite and >= 1, got 0" in capsys.readouterr().err
+    assert compare_main(["--settle-s", "0.5", "--hold-s", "0.2", "--out", str(tmp_path)]) == 2
+    assert "--settle-s (0.5) must be shorter than --hold-s (0.2)" in capsys.readouterr().err
+
+
+def test_terrain_cli_seed_range_and_no_abbreviations(tmp_path, capsys):
+    out = str(tmp_path / "t.usda")
+    for argv, message in (([out, "--seed", "-1"], "--seed must be in [0, 2**32), got -1"),
+                          ([out, "--lev", "2"], "unrecognized arguments: --lev 2")):
+        with pytest.raises(SystemExit) as exit_info:
+            terrain_main(argv)
+        assert exit_info.value.code == 2
+        assert message in capsys.readouterr().err
