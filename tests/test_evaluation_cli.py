@@ -195,7 +195,7 @@ def test_foreign_files_and_bad_options_exit_with_2(checkpoints, tmp_path, capsys
     text = tmp_path / "notes.pt"
     text.write_text("not a checkpoint")
     assert main(["velocity", str(text)]) == 2
-    assert "not a readable slr-warp checkpoint" in capsys.readouterr().err
+    assert "is not a torch checkpoint file" in capsys.readouterr().err
     assert main(["terrain", str(checkpoints["slr"]), "--track", "stairs:height=1"]) == 2
     assert "unknown track kind" in capsys.readouterr().err
     assert main(["play", str(checkpoints["slr"]), "--command", "fast"]) == 2
