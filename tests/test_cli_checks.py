@@ -86,3 +86,39 @@ def test_terrain_cli_seed_range_and_no_abbreviations(tmp_path, capsys):
             terrain_main(argv)
         assert exit_info.value.code == 2
         assert message in capsys.readouterr().err
+
+
+def test_device_index_must_be_a_number():
+    from slr_warp.envs.device import DeviceError, resolve_device
+
+    for name in ("cuda:x", "cuda:-1", "cuda:"):
+        with pytest.raises(DeviceError, match="cuda:N with N a GPU index"):
+            resolve_device(name)
+
+
+@pytest.mark.filterwarnings("ignore:`torch.jit.script` is deprecated:DeprecationWarning")
+@pytest.mark.filterwarnings("ignore:`torch.jit.save` is deprecated:DeprecationWarning")
+def test_an_exported_torchscript_policy_is_not_taken_for_a_checkpoint(tmp_path):
+    import torch
+
+    from slr_warp.runners import checkpoint as ckpt
+
+    path = tmp_path / "policy.pt"
+    torch.jit.save(torch.jit.script(torch.nn.Linear(2, 2)), str(path))
+    with pytest.raises(ckpt.CheckpointError, match="exported TorchScript policy, not a training checkpoint"):
+        ckpt.read(path)
+
+
+def test_curves_want_a_png_and_logged_tags(tmp_path, capsys):
+    from torch.utils.tensorboard import SummaryWriter
+
+    run = tmp_path / "run"
+    with SummaryWriter(str(run)) as writer:
+        for step in range(3):
+            writer.add_scalar("episode/reward", float(step), step)
+    assert eval_main(["curves", str(run), "--out", str(tmp_path / "c.txt")]) == 2
+    assert "the plot is a PNG" in capsys.readouterr().err
+    assert eval_main(["curves", str(run), "--tags", "bogus/tag", "--out", str(tmp_path / "c.png")]) == 2
+    assert "--tags: no run logged bogus/tag" in capsys.readouterr().err
+    assert eval_main(["curves", str(run), "--tags", "episode/reward", "--out", str(tmp_path / "c.png")]) == 0
+    assert (tmp_path / "c.png").stat().st_size > 1000

@@ -311,7 +311,9 @@ class PPO:
 
     def save(self, path: str | Path, **extra: Any) -> None:
         """Write :meth:`state_dict` (plus ``extra`` entries, e.g. the iteration) to ``path``."""
-        torch.save({**self.state_dict(), **extra}, path)
+        from slr_warp.runners.checkpoint import write_atomic
+
+        write_atomic(Path(path), {**self.state_dict(), **extra})  # readers never see a partial file
 
     def load(
         self,

@@ -146,13 +146,21 @@ def _latent(args: argparse.Namespace) -> None:
 
 def _curves(args: argparse.Namespace) -> None:
     from slr_warp.evaluation.curves import DEFAULT_TAGS, parse_run_argument, plot_curves, read_run
+    from slr_warp.evaluation.loading import EvaluationError
 
     tags = tuple(args.tags) if args.tags else DEFAULT_TAGS
+    out = Path(args.out)
+    if out.suffix.lower() != ".png":
+        raise EvaluationError(f"--out {args.out!r}: the plot is a PNG, give a path ending in .png")
     runs = []
     for text in args.runs:
         label, path = parse_run_argument(text)
         runs.append(read_run(path, tags, label))
-    out = Path(args.out)
+    logged = {tag for run in runs for tag in run.series}
+    missing = [tag for tag in tags if tag not in logged]
+    if missing:
+        raise EvaluationError(f"--tags: no run logged {', '.join(missing)} (TensorBoard tags such as "
+                              f"{', '.join(DEFAULT_TAGS)})")
     summary = plot_curves(runs, out, tags, window=args.smooth)
     out.with_suffix(".json").write_text(json.dumps(summary, indent=2) + "\n")
     _print_report({"png": out, "json": out.with_suffix(".json")})

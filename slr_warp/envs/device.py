@@ -20,13 +20,16 @@ def resolve_device(name: str) -> str:
     if name == "cpu":
         return "cpu"
     if name == "cuda" or name.startswith("cuda:"):
+        suffix = name.split(":", 1)[1] if ":" in name else "0"
+        if not suffix.isdigit():
+            raise DeviceError(f"--device {name}: use cuda or cuda:N with N a GPU index (0, 1, ...)")
+        index = int(suffix)
         if not wp.is_cuda_available() or not torch.cuda.is_available():
             raise DeviceError(
                 f"--device {name} was requested but no CUDA GPU is usable here "
                 f"(warp sees CUDA: {wp.is_cuda_available()}, torch sees CUDA: {torch.cuda.is_available()}). "
                 "Run with --device cpu, or on a machine with an NVIDIA GPU and a CUDA build of torch."
             )
-        index = 0 if name == "cuda" else int(name.split(":", 1)[1])
         count = wp.get_cuda_device_count()
         if index >= count:
             raise DeviceError(f"--device {name}: only {count} CUDA device(s) present (cuda:0..cuda:{count - 1})")

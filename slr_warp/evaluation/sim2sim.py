@@ -92,7 +92,11 @@ def run_sim2sim(onnx_path: str | Path, protocol: Sim2SimProtocol = Sim2SimProtoc
     import onnxruntime as ort
 
     onnx_path = Path(onnx_path)
-    meta = json.loads(Path(metadata_path or onnx_path.with_suffix(".json")).read_text())
+    meta_file = Path(metadata_path or onnx_path.with_suffix(".json"))
+    try:
+        meta = json.loads(meta_file.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"policy metadata '{meta_file}' is not the JSON that export writes beside the .onnx ({exc})") from exc
     session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     input_name, output_name = meta["input"]["name"], meta["output"]["name"]
     model = build_mujoco_model()

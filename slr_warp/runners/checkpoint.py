@@ -55,6 +55,10 @@ def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]
         raise CheckpointError(f"checkpoint '{path}' does not exist")
     if not zipfile.is_zipfile(path):
         raise CheckpointError(f"'{path}' is not a torch checkpoint file (torch.save writes a zip archive)")
+    with zipfile.ZipFile(path) as archive:
+        if any(name.split("/", 1)[-1].startswith("code/") for name in archive.namelist()):
+            raise CheckpointError(f"'{path}' is an exported TorchScript policy, not a training checkpoint: "
+                                  "pass the run's model_N.pt")
     try:
         state = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:  # corrupt file, foreign pickle, ...
