@@ -122,3 +122,13 @@ def test_curves_want_a_png_and_logged_tags(tmp_path, capsys):
     assert "--tags: no run logged bogus/tag" in capsys.readouterr().err
     assert eval_main(["curves", str(run), "--tags", "episode/reward", "--out", str(tmp_path / "c.png")]) == 0
     assert (tmp_path / "c.png").stat().st_size > 1000
+
+
+def test_track_option_values_are_named_when_they_are_not_numbers():
+    from slr_warp.evaluation.terrain_suite import parse_track
+
+    with pytest.raises(ValueError, match=r"--track 'step:height=abc': height='abc' must be a number"):
+        parse_track("step:height=abc")
+    with pytest.raises(ValueError, match=r"step_count='2.5' must be an integer"):
+        parse_track("stairs_up:step_count=2.5")
+    assert parse_track("step:height=0.2").height == pytest.approx(0.2)

@@ -138,7 +138,11 @@ def parse_track(text: str) -> TrackSpec:
             raise ValueError(
                 f"bad track option {item!r} in {text!r} (keys: height, tread, step_count, slope_deg, length, name)"
             )
-        kwargs[key] = value if key == "name" else (int(value) if key == "step_count" else float(value))
+        try:
+            kwargs[key] = value if key == "name" else (int(value) if key == "step_count" else float(value))
+        except ValueError:
+            kind_of = "an integer" if key == "step_count" else "a number"
+            raise ValueError(f"--track {text!r}: {key}={value!r} must be {kind_of}") from None
     return TrackSpec(kind, **kwargs)
 
 
