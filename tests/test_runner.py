@@ -254,3 +254,14 @@ def test_capture_update_flag_trains_like_the_plain_update_on_cpu(tmp_path):
                 assert captured[key] == pytest.approx(value, rel=1e-5, abs=1e-7), key
     for name, value in weights[0].items():
         torch.testing.assert_close(weights[1][name], value, msg=name)
+
+
+def test_config_differences_are_listed_briefly():
+    from slr_warp.runners.config import config_differences
+
+    saved = {"env": {"kp": 20.0, "terrain": {"rows": 10}}, "old": 1}
+    asked = {"env": {"kp": 40.0, "terrain": {"rows": 10}}, "new": {"a": 1, "b": [0] * 200}}
+    assert config_differences(saved, asked) == [
+        "env.kp: 20.0 != 40.0", "new: (missing) != section {a, b}", "old: 1 != (missing)"]
+    long = config_differences({"s": "x" * 200}, {"s": "y"})[0]
+    assert len(long) < 110 and long.endswith("... != 'y'")

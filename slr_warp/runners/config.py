@@ -125,5 +125,16 @@ def config_differences(a: dict, b: dict, prefix: str = "", defaults: dict | None
         elif va == MISSING and default != MISSING and vb == default:
             continue
         elif va != vb:
-            out.append(f"{name}: {va!r} != {vb!r}")
+            out.append(f"{name}: {_brief(va)} != {_brief(vb)}")
     return out
+
+
+def _brief(value, limit: int = 80) -> str:
+    """``repr`` of one config value, a whole section shortened to its keys."""
+    if value is MISSING:
+        return "(missing)"
+    if isinstance(value, dict):
+        text = "{" + ", ".join(map(str, value)) + "}"
+        return f"section {text if len(text) <= limit else text[:limit - 4] + '...}'}"
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
