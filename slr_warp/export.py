@@ -39,6 +39,7 @@ from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic
 from slr_warp.envs.config import EnvConfig
 from slr_warp.envs.go2_env import joint_action_scales, observation_scales
 from slr_warp.robots import go2
+from slr_warp.runners.checkpoint import replace_atomically
 
 __all__ = [
     "DeployablePolicy", "OBSERVATION_LAYOUT", "ONNX_OPSET", "export_policy", "method_name",
@@ -296,11 +297,13 @@ def export_policy(
         # dynamo exporter needs onnxscript, which this project does not depend on.
         warnings.simplefilter("ignore", DeprecationWarning)
         traced = torch.jit.trace(module, (example,))
-        torch.jit.save(traced, str(paths["torchscript"]), _extra_files={"metadata.json": text})
-        torch.onnx.export(
-            module, (example,), str(paths["onnx"]), dynamo=False, opset_version=ONNX_OPSET,
+        # each file appears whole or not at all (a policy copied onto a robot mid-write is not half a file)
+        replace_atomically(paths["torchscript"],
+                           lambda tmp: torch.jit.save(traced, tmp, _extra_files={"metadata.json": text}))
+        replace_atomically(paths["onnx"], lambda tmp: torch.onnx.export(
+            module, (example,), tmp, dynamo=False, opset_version=ONNX_OPSET,
             input_names=[INPUT_NAME], output_names=[module.output_name],
             dynamic_axes={INPUT_NAME: {0: "batch"}, module.output_name: {0: "batch"}},
-        )
-    paths["metadata"].write_text(text)
+        ))
+    replace_atomically(paths["metadata"], lambda tmp: Path(tmp).write_text(text))
     return paths

@@ -97,6 +97,8 @@ def test_released_control_export_filters_with_the_history_and_loads_back(tmp_pat
     cfg = dataclasses.replace(go2_env(num_envs=1), **CONTROLS["released"])
     policy = _policy("slr")
     paths = export_policy(policy, cfg, tmp_path)
+    # written through temporary files that are renamed into place: only the three remain
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["policy.json", "policy.onnx", "policy.pt"]
     history = _history(6, seed=4) * 3.0
     with torch.no_grad():
         mean = policy.act_inference(history[:, -1], history)

@@ -18,7 +18,7 @@ class CheckpointError(ValueError):
     """A checkpoint cannot be used for this run."""
 
 
-def _replace_atomically(path: Path, write) -> None:
+def replace_atomically(path: Path, write) -> None:
     """Call ``write(tmp_path)`` on a temporary file beside ``path``, then rename it over ``path``
     (readers see the old file or the new one, never a partial one)."""
     path = Path(path)
@@ -36,12 +36,12 @@ def _replace_atomically(path: Path, write) -> None:
 
 def write_atomic(path: Path, payload: dict[str, Any]) -> None:
     """``torch.save`` ``payload`` to ``path`` atomically."""
-    _replace_atomically(path, lambda tmp: torch.save(payload, tmp))
+    replace_atomically(path, lambda tmp: torch.save(payload, tmp))
 
 
 def write_text_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically."""
-    _replace_atomically(path, lambda tmp: Path(tmp).write_text(text))
+    replace_atomically(path, lambda tmp: Path(tmp).write_text(text))
 
 
 def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
