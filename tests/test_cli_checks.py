@@ -132,3 +132,14 @@ def test_track_option_values_are_named_when_they_are_not_numbers():
     with pytest.raises(ValueError, match=r"step_count='2.5' must be an integer"):
         parse_track("stairs_up:step_count=2.5")
     assert parse_track("step:height=0.2").height == pytest.approx(0.2)
+
+
+def test_sim2sim_names_metadata_that_is_not_json(tmp_path):
+    pytest.importorskip("mujoco")
+    pytest.importorskip("onnxruntime")
+    from slr_warp.evaluation.sim2sim import Sim2SimProtocol, run_sim2sim
+
+    meta = tmp_path / "notes.json"
+    meta.write_text("not json")
+    with pytest.raises(ValueError, match=r"policy metadata '.*notes.json' is not the JSON that export writes"):
+        run_sim2sim(tmp_path / "policy.onnx", Sim2SimProtocol(duration_s=0.1), meta)
