@@ -22,8 +22,8 @@ import warp as wp
 from slr_warp.algorithms.captured_update import CapturedUpdate
 from slr_warp.cli.checks import number_problems, unwritable
 from slr_warp.envs.device import DeviceError, resolve_device
-from slr_warp.envs.terrain import TerrainSpecError, terrain_from_spec
 from slr_warp.envs.factory import make_env
+from slr_warp.envs.terrain import TerrainSpecError, terrain_from_spec
 from slr_warp.runners.captured_act import CapturedAct
 from slr_warp.runners.config import ALGORITHMS, train_config
 from slr_warp.runners.on_policy_runner import OnPolicyRunner
@@ -298,9 +298,10 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--steps": (args.steps, ">=1"),
                                 "--iterations": (args.iterations, ">=1")})
-    if args.json and unwritable(Path(args.json).resolve().parent):
-        problems.append(f"--json: cannot write to '{Path(args.json).resolve().parent}': "
-                        f"{unwritable(Path(args.json).resolve().parent)}")
+    folder = Path(args.json).resolve().parent if args.json else None
+    why = unwritable(folder) if folder else None
+    if why:
+        problems.append(f"--json: cannot write to '{folder}': {why}")
     if problems:
         p.error("; ".join(problems))
     try:
