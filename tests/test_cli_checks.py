@@ -121,6 +121,7 @@ def test_curves_want_a_png_and_logged_tags(tmp_path, capsys):
     assert eval_main(["curves", str(run), "--tags", "bogus/tag", "--out", str(tmp_path / "c.png")]) == 2
     assert "--tags: no run logged bogus/tag" in capsys.readouterr().err
     assert eval_main(["curves", str(run), "--tags", "episode/reward", "--out", str(tmp_path / "c.png")]) == 0
+    assert eval_main(["curves", str(run), "--out", str(tmp_path / "d.png")]) == 0  # default tags: no terrain level here
     assert (tmp_path / "c.png").stat().st_size > 1000
 
 

@@ -158,7 +158,8 @@ def _curves(args: argparse.Namespace) -> None:
         runs.append(read_run(path, tags, label))
     logged = {tag for run in runs for tag in run.series}
     missing = [tag for tag in tags if tag not in logged]
-    if missing:
+    if missing and (args.tags or len(missing) == len(tags)):  # a default tag a run does not log (a plane run's
+        # terrain level) is left out of the plot; one asked for by name is an error
         raise EvaluationError(f"--tags: no run logged {', '.join(missing)} (TensorBoard tags such as "
                               f"{', '.join(DEFAULT_TAGS)})")
     summary = plot_curves(runs, out, tags, window=args.smooth)
