@@ -60,7 +60,7 @@ def supported_archs() -> list[int]:
 
 def warm_up(terrains: list[str], num_envs: int, algo: str, steps: int = 4) -> None:
     """Load every module a training run uses: build the env and trainer on the CPU, step the env
-    eagerly and captured, and run one collection and one update per terrain."""
+    (as ``env.step`` does in training), and run one collection and one update per terrain."""
     import tempfile
 
     import torch

@@ -4,19 +4,10 @@ import numpy as np
 import warp as wp
 
 from slr_warp.kernels import kinematics as kin
+from test_observation_kernels import quat_to_matrix as rotation
 from test_terrain_kernels import bilinear_reference
 
 DEVICE = "cpu"
-
-
-def rotation(q):
-    """3x3 rotation of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def test_joint_state_reads_the_actuated_slices_of_each_world():
