@@ -24,6 +24,7 @@ from slr_warp.cli.checks import number_problems, unwritable
 from slr_warp.envs.device import DeviceError, resolve_device
 from slr_warp.envs.factory import make_env
 from slr_warp.envs.terrain import TerrainSpecError, terrain_from_spec
+from slr_warp.robots import go2
 from slr_warp.runners.captured_act import CapturedAct
 from slr_warp.runners.config import ALGORITHMS, train_config
 from slr_warp.runners.on_policy_runner import OnPolicyRunner
@@ -48,10 +49,12 @@ def _rate(fn, steps: int, num_envs: int, device: str) -> float:
     return steps * num_envs / (time.perf_counter() - t0)
 
 
-def _landed_env(num_envs: int, device: str, terrain: str, algo: str):
+def _landed_env(num_envs: int, device: str, terrain: str, algo: str, non_colliding=()):
     """(cfg, env, zero actions) after 50 zero-action steps, so that every timing sees robots
-    standing on the ground with the same contact load."""
+    standing on the ground with the same contact load. ``non_colliding``: leg geoms taken out of
+    collision (``EnvConfig.non_colliding_geoms``)."""
     cfg = train_config(algo, num_envs=num_envs, terrain=terrain)
+    cfg.env.non_colliding_geoms = tuple(non_colliding)
     env = make_env(cfg, device)
     zeros = torch.zeros(num_envs, env.num_actions, device=env.obs_t.device)
     for _ in range(50):
@@ -86,14 +89,15 @@ def _show(out: dict, key: str, value) -> None:
 
 
 def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: str, algo: str,
-              profile: bool = False, captured: str = "both") -> dict:
+              profile: bool = False, captured: str = "both", non_colliding=()) -> dict:
     """Every figure of one (terrain, env count); ``captured`` picks the CUDA-graph timings to add
-    on CUDA: "policy", "update", "both" (policy first) or "none"."""
+    on CUDA: "policy", "update", "both" (policy first) or "none"; ``non_colliding`` as in
+    :func:`_landed_env`."""
     if captured not in CAPTURED_CHOICES:
         raise ValueError(f"captured={captured!r}: use one of {', '.join(CAPTURED_CHOICES)}")
     t0 = time.perf_counter()
-    cfg, env, zeros = _landed_env(num_envs, device, terrain, algo)
-    out = {"num_envs": num_envs, "terrain": terrain, "algo": algo}
+    cfg, env, zeros = _landed_env(num_envs, device, terrain, algo, non_colliding)
+    out = {"num_envs": num_envs, "terrain": terrain, "algo": algo, "non_colliding": list(non_colliding)}
     _record(out, "setup_s", time.perf_counter() - t0)  # building, kernel compilation, landing
     _record(out, "physics_steps_per_s", _physics_rate(env, steps))
     _record(out, "env_steps_per_s_graph", _rate(lambda: env.step(zeros), steps, num_envs, device))
@@ -177,7 +181,8 @@ def _captured_rollout(runner, steps: int, num_envs: int, device: str) -> dict:
 
 
 def solver_sweep(num_envs: int, device: str, steps: int, terrain: str,
-                 settings: list[tuple[int, int] | tuple[int, int, int]], algo: str = "slr") -> list[dict]:
+                 settings: list[tuple[int, int] | tuple[int, int, int]], algo: str = "slr",
+                 non_colliding=()) -> list[dict]:
     """Physics-only rate for each (iterations, ls_iterations[, ccd_iterations]) cap of MuJoCo-Warp.
 
     One env is built; for every setting the solver's options are changed in place and the
@@ -186,8 +191,9 @@ def solver_sweep(num_envs: int, device: str, steps: int, terrain: str,
     worlds that stopped at the cap (whether a lower cap leaves the solution unconverged) and the
     contacts of the last substep. The third value caps the narrowphase's GJK / EPA iterations
     (MuJoCo's ``ccd_iterations``, 35 by default), which the heightfield pairs run per prism.
+    ``non_colliding`` as in :func:`_landed_env`.
     """
-    _, env, _ = _landed_env(num_envs, device, terrain, algo)
+    _, env, _ = _landed_env(num_envs, device, terrain, algo, non_colliding)
     opt = env.solver.mjw_model.opt
     default = (opt.iterations, opt.ls_iterations, opt.ccd_iterations)
     out = []
@@ -199,7 +205,8 @@ def solver_sweep(num_envs: int, device: str, steps: int, terrain: str,
             rate = _physics_rate(env, steps)
             niter = env.solver.mjw_data.solver_niter.numpy()
             out.append({
-                "num_envs": num_envs, "terrain": terrain, "iterations": iterations,
+                "num_envs": num_envs, "terrain": terrain, "non_colliding": list(non_colliding),
+                "iterations": iterations,
                 "ls_iterations": ls_iterations, "ccd_iterations": ccd, "physics_steps_per_s": rate,
                 "solver_niter_mean": float(niter.mean()), "solver_niter_max": int(niter.max()),
                 "share_at_cap": float((niter >= iterations).mean()),
@@ -295,6 +302,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--solver-sweep", nargs="+", default=None, metavar="IT,LS[,CCD]",
                    help="only time the physics for these solver caps, e.g. 10,20 4,10 10,20,8 (CCD: the "
                    "narrowphase's GJK/EPA iterations, MuJoCo's 35 by default)")
+    p.add_argument("--non-colliding", nargs="+", default=[], metavar="GEOM",
+                   help="leg geoms that collide with nothing in every timing: hips, thighs, calves or geom "
+                   "names of assets/go2/go2.xml (default: every geom collides)")
     args = p.parse_args(argv)
     problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--steps": (args.steps, ">=1"),
                                 "--iterations": (args.iterations, ">=1")})
@@ -302,6 +312,10 @@ def main(argv: list[str] | None = None) -> int:
     why = unwritable(folder) if folder else None
     if why:
         problems.append(f"--json: cannot write to '{folder}': {why}")
+    try:
+        args.non_colliding = list(go2.leg_geoms(args.non_colliding))  # groups as geom names
+    except ValueError as exc:
+        problems.append(f"--non-colliding: {exc}")
     if problems:
         p.error("; ".join(problems))
     try:
@@ -319,7 +333,7 @@ def main(argv: list[str] | None = None) -> int:
         # fails, torch's CUDA generator can stay unusable for the rest of the process
         last = (terrain, n) == sizes[-1]
         r = bench_one(n, device, args.steps, args.iterations, terrain, args.algo, args.profile,
-                      captured=args.captured if last else "none")
+                      captured=args.captured if last else "none", non_colliding=args.non_colliding)
         results["runs"].append(r)
         print(json.dumps(r), flush=True)
         _write_json(args.json, results)  # after every size, so that a run cut short keeps what it measured
@@ -354,9 +368,12 @@ def _main_sweep(args, device: str, results: dict) -> int:
     results["solver_sweep"] = []
     for terrain in args.terrain:
         for n in args.num_envs:
-            results["solver_sweep"] += solver_sweep(n, device, args.steps, terrain, caps, args.algo)
+            results["solver_sweep"] += solver_sweep(n, device, args.steps, terrain, caps, args.algo,
+                                                    args.non_colliding)
             _write_json(args.json, results)
     print(f"Device: {results['device']} ({results['date']})\n")
+    if args.non_colliding:
+        print(f"Not colliding: {', '.join(args.non_colliding)}\n")
     print("| terrain | envs | iterations | ls_iterations | ccd_iterations | physics env-steps/s "
           "| solver iterations mean / max | worlds at cap | contacts per world |")
     print("|" + "---|" * 9)
@@ -370,7 +387,11 @@ def _main_sweep(args, device: str, results: dict) -> int:
 def format_table(results: dict) -> str:
     head = ("| terrain | envs | physics | env (graph) | env (eager) | env overhead | rollout | rollout (graph policy) | "
             "train | collect s/it | learn s/it | learn s/it (graph) | peak GPU GiB |")
-    lines = [f"Device: {results['device']} ({results['date']})", "", head, "|" + "---|" * 13]
+    lines = [f"Device: {results['device']} ({results['date']})", ""]
+    excluded = sorted({g for r in results["runs"] for g in r.get("non_colliding", [])})
+    if excluded:
+        lines += [f"Not colliding: {', '.join(excluded)}", ""]
+    lines += [head, "|" + "---|" * 13]
     for r in results["runs"]:
         captured = r.get("rollout_steps_per_s_captured_policy")
         memory = r.get("peak_gpu_memory_gib")

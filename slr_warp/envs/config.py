@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 
 from slr_warp.envs.reward_config import RewardConfig, paper_rewards
+from slr_warp.robots import go2
 
 
 @dataclass
@@ -243,6 +244,10 @@ class EnvConfig:
     use_cuda_graph: bool = True
     # Privileged terrain height scan around the base (17 x 11 points) for baselines' critics.
     height_scan: bool = False
+    # Leg geoms that collide with nothing (groups "hips", "thighs", "calves" or geom names of
+    # assets/go2/go2.xml): fewer robot-terrain pairs in MuJoCo-Warp's narrowphase. Every geom
+    # collides by default, as in the paper's simulator.
+    non_colliding_geoms: tuple[str, ...] = ()
     commands: CommandConfig = field(default_factory=CommandConfig)
     observations: ObservationConfig = field(default_factory=ObservationConfig)
     termination: TerminationConfig = field(default_factory=TerminationConfig)
@@ -320,6 +325,10 @@ def validate(cfg: EnvConfig) -> None:
         )
     if cfg.observations.history_length < 1:
         raise ValueError("observations.history_length must be >= 1")
+    try:
+        go2.leg_geoms(cfg.non_colliding_geoms)
+    except ValueError as exc:
+        raise ValueError(f"non_colliding_geoms: {exc}") from None
     if not cfg.solver.contact_depth_limit >= 0.0:
         raise ValueError(f"solver.contact_depth_limit must be >= 0 (0 turns the clamp off), got {cfg.solver.contact_depth_limit}")
     for name in ("lin_vel_x", "lin_vel_y", "ang_vel_yaw", "heading"):

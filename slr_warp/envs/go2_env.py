@@ -85,7 +85,9 @@ class Go2Env:
         self.terrain = terrain
 
         with wp.ScopedDevice(self.device):
-            self.model, self.layout = build_scene(cfg.num_envs, self.device, terrain, cfg.init_state.spawn_height)
+            self.model, self.layout = build_scene(
+                cfg.num_envs, self.device, terrain, cfg.init_state.spawn_height, cfg.non_colliding_geoms
+            )
             s = cfg.solver
             self.solver = newton.solvers.SolverMuJoCo(
                 self.model,

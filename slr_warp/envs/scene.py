@@ -39,15 +39,24 @@ def _leaf(label: str) -> str:
     return label.rsplit("/", 1)[-1]
 
 
-def build_robot_builder(spawn_height: float = go2.SPAWN_HEIGHT) -> tuple[newton.ModelBuilder, RobotLayout]:
+def build_robot_builder(spawn_height: float = go2.SPAWN_HEIGHT, non_colliding=()) -> tuple[newton.ModelBuilder, RobotLayout]:
     """One Go2 (our MJCF) in a builder, at the default pose ``spawn_height`` above the origin,
-    and its layout (which checks the joint order the pose relies on)."""
+    and its layout (which checks the joint order the pose relies on).
+
+    ``non_colliding`` names leg geoms (see :func:`slr_warp.robots.go2.leg_geoms`) that collide with nothing: they
+    stay in the Newton model (drawn, same masses: the MJCF's inertials do not come from geoms)
+    but are not exported to MuJoCo, so no narrowphase pair is tested for them.
+    """
     robot = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(robot)
     # Newton's default contact gap (0.1 m) makes MuJoCo-Warp list every geom within 10 cm of the
     # ground as a contact (~32 per standing robot); 1 cm keeps it to the real ones.
     robot.rigid_gap = CONTACT_GAP
     robot.add_mjcf(str(go2.MJCF_PATH), floating=True)
+    excluded = set(go2.leg_geoms(non_colliding))
+    for i, label in enumerate(robot.shape_label):
+        if _leaf(label) in excluded:
+            robot.shape_flags[i] &= ~int(newton.ShapeFlags.COLLIDE_SHAPES)
     layout = robot_layout(robot)
     # The free joint comes first; the 12 hinges follow in tree order.
     robot.joint_q[:3] = [0.0, 0.0, spawn_height]
@@ -80,13 +89,15 @@ def robot_layout(robot: newton.ModelBuilder) -> RobotLayout:
     )
 
 
-def build_scene(num_envs: int, device: str, terrain=None, spawn_height: float = go2.SPAWN_HEIGHT):
+def build_scene(num_envs: int, device: str, terrain=None, spawn_height: float = go2.SPAWN_HEIGHT,
+                non_colliding=()):
     """Finalize a model with ``num_envs`` Go2 worlds and one global terrain shape.
 
     ``terrain`` is None for a ground plane, or an object with ``add_to_builder(builder)`` that adds
-    its global shape(s). Returns (model, RobotLayout).
+    its global shape(s); ``non_colliding`` as in :func:`build_robot_builder`. Returns
+    (model, RobotLayout).
     """
-    robot, layout = build_robot_builder(spawn_height)
+    robot, layout = build_robot_builder(spawn_height, non_colliding)
     scene = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(scene)
     scene.rigid_gap = CONTACT_GAP

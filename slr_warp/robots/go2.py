@@ -15,7 +15,7 @@ from slr_warp.paths import GO2_MJCF
 
 __all__ = [
     "MJCF_PATH", "LEGS", "JOINT_NAMES", "HIP_NAMES", "THIGH_NAMES", "CALF_NAMES",
-    "FOOT_NAMES", "BASE_NAME", "BASE_COLLISION_NAME", "NUM_JOINTS", "DEFAULT_JOINT_POS",
+    "FOOT_NAMES", "LEG_GEOM_GROUPS", "leg_geoms", "BASE_NAME", "BASE_COLLISION_NAME", "NUM_JOINTS", "DEFAULT_JOINT_POS",
     "JOINT_LOWER", "JOINT_UPPER", "EFFORT_LIMIT", "VELOCITY_LIMIT", "ARMATURE",
     "JOINT_DAMPING", "KP", "KD", "ACTION_SCALE", "STANDING_HEIGHT", "SPAWN_HEIGHT",
     "TOTAL_MASS", "FOOT_RADIUS", "FOOT_OFFSET", "FOOT_FRICTION", "BODY_FRICTION",
@@ -61,6 +61,37 @@ CALF_NAMES: tuple[str, ...] = tuple(f"{leg}_calf" for leg in LEGS)
 
 FOOT_NAMES: tuple[str, ...] = tuple(f"{leg}_foot" for leg in LEGS)
 """Foot sphere *geom* names (shapes on the calf bodies; there is no foot body)."""
+
+LEG_GEOM_GROUPS: dict[str, tuple[str, ...]] = {
+    "hips": tuple(f"{leg}_hip_cyl" for leg in LEGS),
+    "thighs": tuple(f"{leg}_thigh_box" for leg in LEGS),
+    "calves": tuple(f"{leg}_calf_cap" for leg in LEGS),
+}
+"""The leg collision geoms other than the feet, by group: hip cylinders, thigh boxes, calf
+capsules (one per leg, tree order). Names of geoms in assets/go2/go2.xml."""
+
+
+def leg_geoms(names) -> tuple[str, ...]:
+    """The leg geom names that ``names`` stands for: geom names of assets/go2/go2.xml or the
+    groups of ``LEG_GEOM_GROUPS`` ("hips", "thighs", "calves"), in the order given.
+
+    Raises ValueError for anything else, the feet and the trunk geoms included: the feet carry
+    the contact observations and rewards, the trunk geoms the fall termination.
+    """
+    if isinstance(names, str):
+        names = (names,)
+    allowed = [geom for group in LEG_GEOM_GROUPS.values() for geom in group]
+    out: list[str] = []
+    for name in names:
+        geoms = LEG_GEOM_GROUPS.get(name, (name,) if name in allowed else None)
+        if geoms is None:
+            raise ValueError(
+                f"{name!r} is not a leg geom that can stop colliding; use the groups "
+                f"{sorted(LEG_GEOM_GROUPS)} or geom names {allowed} (feet and trunk geoms always collide)"
+            )
+        out += [g for g in geoms if g not in out]
+    return tuple(out)
+
 
 # ---------------------------------------------------------------------------
 # Default pose (legged_gym / unitree_rl_gym Go2 config)
