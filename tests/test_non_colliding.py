@@ -75,3 +75,23 @@ def test_bench_refuses_a_foot_and_records_the_geoms(tmp_path, capsys):
     (row,) = json.loads(out.read_text())["solver_sweep"]
     assert row["non_colliding"] == list(go2.LEG_GEOM_GROUPS["calves"])
     assert "Not colliding: FL_calf_cap, FR_calf_cap, RL_calf_cap, RR_calf_cap" in capsys.readouterr().out
+
+
+def test_train_cli_saves_the_geom_names_and_resume_must_match(tmp_path, capsys):
+    import json
+
+    from slr_warp.cli.train import main as train_main
+
+    run = tmp_path / "lean"
+    args = ["--device", "cpu", "--num-envs", "2", "--max-iterations", "1", "--terrain", "plane", "--log-dir", str(run)]
+    assert train_main(args + ["--non-colliding", "hips", "FL_calf_cap"]) == 0
+    saved = json.loads((run / "config.json").read_text())["env"]["non_colliding_geoms"]
+    assert saved == [*go2.LEG_GEOM_GROUPS["hips"], "FL_calf_cap"]
+    resume = ["--device", "cpu", "--num-envs", "2", "--max-iterations", "2", "--terrain", "plane",
+              "--resume", str(run / "model_1.pt")]
+    assert train_main(resume) == 2  # every geom colliding is another configuration
+    assert "non_colliding_geoms" in capsys.readouterr().err
+    # the group and its names are the same configuration
+    assert train_main(resume + ["--non-colliding", *go2.LEG_GEOM_GROUPS["hips"], "FL_calf_cap"]) == 0
+    assert train_main(args + ["--non-colliding", "feet"]) == 2
+    assert "non_colliding_geoms: 'feet'" in capsys.readouterr().err

@@ -32,6 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "Kd 1.0, hip actions x0.5, target from 0.8 a_t + 0.2 a_t-1)")
     p.add_argument("--kp", type=float, default=None, help="joint PD stiffness in N m/rad (overrides --control)")
     p.add_argument("--kd", type=float, default=None, help="joint PD damping in N m s/rad (overrides --control)")
+    p.add_argument("--non-colliding", nargs="+", default=[], metavar="GEOM",
+                   help="leg geoms that collide with nothing (hips, thighs, calves or geom names of "
+                   "assets/go2/go2.xml); default: every geom collides, as in the paper")
     p.add_argument("--log-dir", default=None, help="run directory (default: runs/<algo>_<time>)")
     p.add_argument("--resume", default=None, help="checkpoint (model_N.pt) to continue from")
     p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints (default 100)")
@@ -73,11 +76,15 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("kp", "kd"):
         if getattr(args, name) is not None:
             setattr(cfg.env, name, getattr(args, name))
+    cfg.env.non_colliding_geoms = tuple(args.non_colliding)
     try:
         validate(cfg.env)
     except ValueError as exc:
         print(f"error: the environment config cannot run: {exc}", file=sys.stderr)
         return 2
+    from slr_warp.robots.go2 import leg_geoms
+
+    cfg.env.non_colliding_geoms = leg_geoms(cfg.env.non_colliding_geoms)  # saved as geom names
     if args.max_iterations is not None:
         cfg.runner.max_iterations = args.max_iterations
     if args.save_interval is not None:
