@@ -108,8 +108,8 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
             out["profile"] = profile_step(env, 10)
             if out["profile"]:
                 _show(out, "profile ms per step", out["profile"]["ms_per_step"])
-        except RuntimeError as exc:  # keep the throughput figures if CUDA activity timing is unavailable
-            out["profile_error"] = str(exc)[:2000]
+        except Exception as exc:  # keep the throughput figures if CUDA activity timing is unavailable
+            out["profile_error"] = f"{type(exc).__name__}: {exc}"[:2000]
     out["env_overhead_vs_physics"] = out["physics_steps_per_s"] / out["env_steps_per_s_graph"] - 1.0
 
     runner = OnPolicyRunner(env, cfg, log_dir="/tmp/slr_bench")
