@@ -20,7 +20,7 @@ import torch
 import warp as wp
 
 from slr_warp.algorithms.captured_update import CapturedUpdate
-from slr_warp.cli.checks import number_problems, unwritable
+from slr_warp.cli.checks import number_problems, output_problems
 from slr_warp.envs.device import DeviceError, resolve_device
 from slr_warp.envs.factory import make_env
 from slr_warp.envs.terrain import TerrainSpecError, terrain_from_spec
@@ -308,10 +308,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--steps": (args.steps, ">=1"),
                                 "--iterations": (args.iterations, ">=1")})
-    folder = Path(args.json).resolve().parent if args.json else None
-    why = unwritable(folder) if folder else None
-    if why:
-        problems.append(f"--json: cannot write to '{folder}': {why}")
+    problems += output_problems({"--json": Path(args.json).resolve().parent if args.json else None})
     try:
         args.non_colliding = list(go2.leg_geoms(args.non_colliding))  # groups as geom names
     except ValueError as exc:

@@ -16,7 +16,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from slr_warp.cli.checks import unwritable
+from slr_warp.cli.checks import output_problems
 
 from .config import GRID_TYPES, PRESETS, preset, validate_config
 from .mesh import MESH_SUFFIXES, PREVIEW_SUFFIXES
@@ -109,10 +109,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.seed is not None and not 0 <= args.seed < 2**32:
         parser.error(f"--seed must be in [0, 2**32), got {args.seed}")
     cfg = config_from_args(parser, args)
-    for flag, path in (("output", args.output), ("--mesh", args.mesh), ("--preview", args.preview)):
-        why = unwritable(Path(path).resolve().parent) if path else None
-        if why:
-            parser.error(f"{flag}: cannot write to '{Path(path).resolve().parent}': {why}")
+    problems = output_problems({flag: Path(path).resolve().parent if path else None
+                                for flag, path in (("output", args.output), ("--mesh", args.mesh),
+                                                   ("--preview", args.preview))})
+    if problems:
+        parser.error(problems[0])
 
     start = time.perf_counter()
     terrain = generate_terrain(cfg)

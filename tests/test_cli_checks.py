@@ -5,7 +5,7 @@ import math
 import pytest
 
 from slr_warp import bench, capture_probe
-from slr_warp.cli.checks import number_problems, unwritable
+from slr_warp.cli.checks import number_problems, output_problems, unwritable
 from slr_warp.cli.compare import main as compare_main
 from slr_warp.cli.evaluate import main as eval_main
 from slr_warp.terrains.cli import main as terrain_main
@@ -26,6 +26,8 @@ def test_unwritable_folders(tmp_path):
     blocker.write_text("")
     assert unwritable(blocker / "sub")  # a file where a folder should be
     assert not list((tmp_path / "new" / "deep").iterdir())  # the probe file is gone
+    problems = output_problems({"--ok": tmp_path / "new", "--none": None, "--bad": blocker / "sub"})
+    assert problems == [f"--bad: cannot write to '{blocker / 'sub'}': {unwritable(blocker / 'sub')}"]
 
 
 @pytest.mark.parametrize("argv, message", [

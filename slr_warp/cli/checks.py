@@ -41,3 +41,14 @@ def unwritable(folder: str | Path) -> str | None:
     except OSError as exc:
         return exc.strerror or str(exc)
     return None
+
+
+def output_problems(folders: dict[str, str | Path | None]) -> list[str]:
+    """``{flag: output folder}`` -> a message for each folder that cannot be written (None is
+    skipped), naming the flag."""
+    problems = []
+    for flag, folder in folders.items():
+        why = unwritable(folder) if folder else None
+        if why:
+            problems.append(f"{flag}: cannot write to '{folder}': {why}")
+    return problems

@@ -124,7 +124,7 @@ def report_table(report: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from slr_warp.cli.checks import number_problems, unwritable
+    from slr_warp.cli.checks import number_problems, output_problems
 
     args = build_parser().parse_args(argv)
     problems = number_problems({
@@ -137,9 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.settle_s >= args.hold_s:
         problems.append(f"--settle-s ({args.settle_s}) must be shorter than --hold-s ({args.hold_s}): "
                         "nothing would be measured")
-    why = unwritable(args.out)
-    if why:
-        problems.append(f"--out: cannot write to '{args.out}': {why}")
+    problems += output_problems({"--out": args.out})
     if problems:
         for problem in problems:
             print(f"error: {problem}", file=sys.stderr)

@@ -247,20 +247,14 @@ NUMBER_RULES = {
 
 def _input_problems(args: argparse.Namespace) -> list[str]:
     """Out-of-range numbers and output folders that cannot be written, as messages."""
-    from slr_warp.cli.checks import number_problems, unwritable
+    from slr_warp.cli.checks import number_problems, output_problems
 
     values = {"--" + name.replace("_", "-"): (getattr(args, name), rule)
               for name, rule in NUMBER_RULES.items() if hasattr(args, name)}
-    problems = number_problems(values)
-    outputs = [("--out-dir", getattr(args, "out_dir", None))]
     out = getattr(args, "out", None)
-    if out:
-        outputs.append(("--out", str(Path(out).resolve().parent)))
-    for flag, folder in outputs:
-        why = unwritable(folder) if folder else None
-        if why:
-            problems.append(f"{flag}: cannot write to '{folder}': {why}")
-    return problems
+    return number_problems(values) + output_problems({
+        "--out-dir": getattr(args, "out_dir", None), "--out": str(Path(out).resolve().parent) if out else None,
+    })
 
 
 def main(argv: list[str] | None = None) -> int:
