@@ -28,6 +28,7 @@ from collections.abc import Callable
 import torch
 import warp as wp
 
+from slr_warp.cli.checks import number_problems
 from slr_warp.cuda_graph import capture
 from slr_warp.envs.device import DeviceError, resolve_device
 from slr_warp.envs.factory import make_env
@@ -97,8 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--algo", default="slr", choices=sorted(ALGORITHMS))
     p.add_argument("--json", default=None, help="write the results here")
     args = p.parse_args(argv)
-    if args.num_envs < 1:
-        p.error(f"--num-envs must be >= 1, got {args.num_envs}")
+    for problem in number_problems({"--num-envs": (args.num_envs, ">=1")}):
+        p.error(problem)
     try:
         device = resolve_device(args.device)
     except DeviceError as exc:

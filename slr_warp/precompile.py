@@ -27,6 +27,7 @@ from pathlib import Path
 
 import warp as wp
 
+from slr_warp.cli.checks import number_problems
 from slr_warp.envs.terrain import TerrainSpecError, terrain_from_spec
 from slr_warp.runners.config import ALGORITHMS
 
@@ -119,8 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.arch not in archs:
         p.error(f"--arch {args.arch}: this Warp build compiles for {', '.join(map(str, archs))} "
                 "(compute capability x10, e.g. 90 for H100/H200)")
-    if args.num_envs < 1:
-        p.error(f"--num-envs must be >= 1, got {args.num_envs}")
+    for problem in number_problems({"--num-envs": (args.num_envs, ">=1")}):
+        p.error(problem)
     try:
         for terrain in args.terrain:
             terrain_from_spec(terrain)

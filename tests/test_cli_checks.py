@@ -13,11 +13,11 @@ from slr_warp.terrains.cli import main as terrain_main
 
 def test_number_rules():
     assert number_problems({"--a": (1, ">=1"), "--b": (0.0, ">=0"), "--c": (None, ">0"), "--d": ([1.0, 2.0], ">0")}) == []
-    assert number_problems({"--a": (0, ">=1")}) == ["--a must be finite and >= 1, got 0"]
-    assert number_problems({"--b": (-0.1, ">=0")}) == ["--b must be finite and >= 0, got -0.1"]
-    assert number_problems({"--c": (math.nan, ">0")}) == ["--c must be finite and > 0, got nan"]
-    assert number_problems({"--d": ([1.0, -2.0], ">0")}) == ["--d must be finite and > 0, got -2.0"]
-    assert number_problems({"--e": (math.inf, ">0")}) == ["--e must be finite and > 0, got inf"]
+    assert number_problems({"--a": (0, ">=1")}) == ["--a must be >= 1, got 0"]
+    assert number_problems({"--b": (-0.1, ">=0")}) == ["--b must be >= 0, got -0.1"]
+    assert number_problems({"--c": (math.nan, ">0")}) == ["--c must be finite, got nan"]
+    assert number_problems({"--d": ([1.0, -2.0], ">0")}) == ["--d must be > 0, got -2.0"]
+    assert number_problems({"--e": (math.inf, ">0")}) == ["--e must be finite, got inf"]
 
 
 def test_unwritable_folders(tmp_path):
@@ -31,11 +31,11 @@ def test_unwritable_folders(tmp_path):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["sim2sim", "p.onnx", "--duration", "0"], "--duration must be finite and > 0, got 0.0"),
-    (["sim2sim", "p.onnx", "--duration", "-1"], "--duration must be finite and > 0, got -1.0"),
-    (["terrain", "m.pt", "--horizontal-scale", "nan"], "--horizontal-scale must be finite and > 0, got nan"),
-    (["curves", "run", "--smooth", "0"], "--smooth must be finite and >= 1, got 0"),
-    (["velocity", "m.pt", "--ranges", "1", "-2"], "--ranges must be finite and > 0, got -2.0"),
+    (["sim2sim", "p.onnx", "--duration", "0"], "--duration must be > 0, got 0.0"),
+    (["sim2sim", "p.onnx", "--duration", "-1"], "--duration must be > 0, got -1.0"),
+    (["terrain", "m.pt", "--horizontal-scale", "nan"], "--horizontal-scale must be finite, got nan"),
+    (["curves", "run", "--smooth", "0"], "--smooth must be >= 1, got 0"),
+    (["velocity", "m.pt", "--ranges", "1", "-2"], "--ranges must be > 0, got -2.0"),
 ])
 def test_eval_rejects_out_of_range_numbers(argv, message, capsys):
     assert eval_main(argv) == 2
@@ -52,8 +52,8 @@ def test_eval_rejects_an_output_folder_it_cannot_write(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--device", "cpu", "--num-envs", "0"], "--num-envs must be finite and >= 1, got 0"),
-    (["--device", "cpu", "--steps", "0"], "--steps must be finite and >= 1, got 0"),
+    (["--device", "cpu", "--num-envs", "0"], "--num-envs must be >= 1, got 0"),
+    (["--device", "cpu", "--steps", "0"], "--steps must be >= 1, got 0"),
     (["--device", "cpu", "--terrain", "moon"], "unknown terrain 'moon'"),
     (["--device", "gpu"], "unknown device 'gpu'"),
     (["--device", "cpu", "--algo", "dreamer"], "invalid choice: 'dreamer'"),
@@ -75,7 +75,7 @@ def test_capture_probe_usage_errors(capsys):
 
 def test_compare_checks_its_evaluation_values(tmp_path, capsys):
     assert compare_main(["--eval-envs", "0", "--out", str(tmp_path)]) == 2
-    assert "--eval-envs must be finite and >= 1, got 0" in capsys.readouterr().err
+    assert "--eval-envs must be >= 1, got 0" in capsys.readouterr().err
     assert compare_main(["--settle-s", "0.5", "--hold-s", "0.2", "--out", str(tmp_path)]) == 2
     assert "--settle-s (0.5) must be shorter than --hold-s (0.2)" in capsys.readouterr().err
 

@@ -17,7 +17,7 @@ RULES = {
 
 def number_problems(values: dict[str, tuple[object, str]]) -> list[str]:
     """``{flag: (value, rule)}`` -> messages for the values that break their rule (None is skipped;
-    NaN and infinities always break it)."""
+    NaN and infinities always break it): "FLAG must be >= 1, got 0", "FLAG must be finite, got nan"."""
     problems = []
     for flag, (value, rule) in values.items():
         if value is None:
@@ -26,7 +26,8 @@ def number_problems(values: dict[str, tuple[object, str]]) -> list[str]:
         test, wording = RULES[rule]
         bad = [v for v in items if not (math.isfinite(v) and test(v))]
         if bad:
-            problems.append(f"{flag} must be finite and {wording}, got {bad[0]}")
+            need = wording if math.isfinite(bad[0]) else "finite"
+            problems.append(f"{flag} must be {need}, got {bad[0]}")
     return problems
 
 

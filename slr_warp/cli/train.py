@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from slr_warp.cli.checks import unwritable
+from slr_warp.cli.checks import number_problems, unwritable
 from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, validate
 from slr_warp.runners.config import ALGORITHMS, train_config
 
@@ -48,11 +48,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    for flag, value in (("--num-envs", args.num_envs), ("--max-iterations", args.max_iterations),
-                        ("--save-interval", args.save_interval)):
-        if value is not None and value < 1:
-            print(f"error: {flag} must be >= 1, got {value}", file=sys.stderr)
-            return 2
+    problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--max-iterations": (args.max_iterations, ">=1"),
+                                "--save-interval": (args.save_interval, ">=1")})
+    if problems:
+        print(f"error: {problems[0]}", file=sys.stderr)
+        return 2
     from slr_warp.envs.device import DeviceError, resolve_device
 
     try:
