@@ -34,13 +34,22 @@ from slr_warp.runners.config import ALGORITHMS
 FORMATS = {"cubin": (False,), "ptx": (True,), "both": (False, True)}
 
 
-def _module_registry() -> dict:
+def _warp_context():
+    """Warp's internal ``context`` module (its module registry and NVRTC runtime)."""
     try:
         from warp._src import context
-        return context.user_modules
-    except (ImportError, AttributeError) as exc:  # the registry is internal to Warp
-        raise RuntimeError(f"this Warp version ({wp.__version__}) does not expose its module registry; "
+    except ImportError as exc:  # internal to Warp
+        raise RuntimeError(f"this Warp version ({wp.__version__}) has no warp._src.context; "
                            "precompiling needs warp-lang 1.19 or 1.20") from exc
+    return context
+
+
+def _module_registry() -> dict:
+    registry = getattr(_warp_context(), "user_modules", None)
+    if registry is None:
+        raise RuntimeError(f"this Warp version ({wp.__version__}) does not expose its module registry; "
+                           "precompiling needs warp-lang 1.19 or 1.20")
+    return registry
 
 
 def loaded_modules(prefixes: list[str] | None = None) -> list[wp.Module]:
@@ -55,8 +64,8 @@ def loaded_modules(prefixes: list[str] | None = None) -> list[wp.Module]:
 def supported_archs() -> list[int]:
     """GPU architectures this Warp build's NVRTC compiles for (empty without NVRTC)."""
     wp.init()
-    from warp._src import context
-    return sorted(getattr(context.runtime, "nvrtc_supported_archs", None) or [])
+    runtime = getattr(_warp_context(), "runtime", None)
+    return sorted(getattr(runtime, "nvrtc_supported_archs", None) or [])
 
 
 def warm_up(terrains: list[str], num_envs: int, algo: str, steps: int = 4) -> None:
