@@ -35,6 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--non-colliding", nargs="+", default=[], metavar="GEOM",
                    help="leg geoms that collide with nothing (hips, thighs, calves or geom names of "
                    "assets/go2/go2.xml); default: every geom collides, as in the paper")
+    p.add_argument("--set", dest="overrides", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
+                   help="change config fields by their config.json keys, after the presets above, e.g. "
+                   "--set env.randomization.restitution=false env.randomization.friction_range=0.2,1.25")
     p.add_argument("--log-dir", default=None, help="run directory (default: runs/<algo>_<time>)")
     p.add_argument("--resume", default=None, help="checkpoint (model_N.pt) to continue from")
     p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints (default 100)")
@@ -77,6 +80,13 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, name) is not None:
             setattr(cfg.env, name, getattr(args, name))
     cfg.env.non_colliding_geoms = tuple(args.non_colliding)
+    from slr_warp.cli.overrides import OverrideError, apply_overrides
+
+    try:
+        apply_overrides(cfg, args.overrides)
+    except OverrideError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
         validate(cfg.env)
     except ValueError as exc:
