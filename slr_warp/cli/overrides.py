@@ -99,7 +99,7 @@ def parse_value(text: str, hint: Any, key: str) -> Any:
             return parse_value(text, rest[0], key)
         raise OverrideError(f"--set {key}: fields of type {hint} cannot be set from the command line")
     if origin is tuple:
-        items = [t for t in text.split(",")] if text.strip() else []
+        items = text.split(",") if text.strip() else []
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_scalar(t, args[0], key) for t in items)
         if len(items) != len(args):
