@@ -135,27 +135,21 @@ def apply_overrides(cfg: Any, items: Sequence[str]) -> dict[str, Any]:
             raise OverrideError(f"--set {key}: use {FLAG_KEYS[key]} for this key")
         if key in done:
             raise OverrideError(f"--set {key}: given twice")
-        *path, name = key.split(".")
-        node = cfg
-        for part in path:
-            if not dataclasses.is_dataclass(node) or part not in {f.name for f in dataclasses.fields(node)}:
+        section, current = None, cfg
+        for name in key.split("."):
+            if not dataclasses.is_dataclass(current) or name not in {f.name for f in dataclasses.fields(current)}:
                 raise _unknown(key, cfg)
-            node = getattr(node, part)
-        if not dataclasses.is_dataclass(node) or name not in {f.name for f in dataclasses.fields(node)}:
-            raise _unknown(key, cfg)
-        if dataclasses.is_dataclass(getattr(node, name)):
-            example = leaf_keys(getattr(node, name), f"{key}.")[0]
+            section, current = current, getattr(current, name)
+        if dataclasses.is_dataclass(current):
+            example = leaf_keys(current, f"{key}.")[0]
             raise OverrideError(f"--set {key}: is a section, not a value; set one of its keys, e.g. {example}")
-        hint = typing.get_type_hints(type(node))[name]
-        value = parse_value(text, hint, key)
-        old = getattr(node, name)
-        setattr(node, name, value)
-        check = getattr(node, "__post_init__", None)  # the section's own checks, as at construction
+        value = parse_value(text, typing.get_type_hints(type(section))[name], key)
+        setattr(section, name, value)
+        check = getattr(section, "__post_init__", None)  # the section's own checks, as at construction
         if check is not None:
             try:
                 check()
             except ValueError as exc:
-                setattr(node, name, old)
                 raise OverrideError(f"--set {key}: {exc}") from None
         done[key] = value
     return done
