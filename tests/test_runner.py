@@ -2,6 +2,7 @@
 
 import json
 import re
+import sys
 
 import pytest
 import torch
@@ -145,6 +146,35 @@ def test_cli_rejects_unknown_flags_and_missing_gpu(capsys):
     if not torch.cuda.is_available():
         assert train_main(["--device", "cuda", "--num-envs", "4"]) == 2
         assert "--device cpu" in capsys.readouterr().err
+
+
+def test_cli_config_errors_come_before_the_heavy_imports_and_leave_no_run_folder(tmp_path):
+    import subprocess
+
+    run = tmp_path / "never"
+    script = (
+        "import sys; from slr_warp.cli.train import main; "
+        f"code = main(['--device', 'cpu', '--set', 'env.no_such_key=1', '--log-dir', {str(run)!r}]); "
+        "print(code, 'torch' in sys.modules, 'warp' in sys.modules)"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.stdout.split() == ["2", "False", "False"], done.stdout + done.stderr
+    assert "--set env.no_such_key: no such config key" in done.stderr
+    assert not run.exists()
+    if not torch.cuda.is_available():  # the device is checked before the run folder is made
+        assert train_main(["--device", "cuda", "--log-dir", str(run)]) == 2
+        assert not run.exists()
+
+
+def test_algorithm_names_resolve_on_first_use():
+    import slr_warp.algorithms as algorithms
+    from slr_warp.algorithms import ppo, slr
+
+    assert algorithms.PPO is ppo.PPO and algorithms.triplet_loss_paper is slr.triplet_loss_paper
+    assert all(getattr(algorithms, name) is not None for name in algorithms.__all__)
+    assert "SLRLoss" in dir(algorithms)
+    with pytest.raises(AttributeError, match="has no attribute 'NoSuchName'"):
+        algorithms.NoSuchName
 
 
 def test_cli_resume_with_other_flags_is_refused(tmp_path, capsys):

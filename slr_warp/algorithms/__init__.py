@@ -1,92 +1,68 @@
-"""PPO and the representation-learning modules that plug into it."""
+"""PPO and the representation-learning modules that plug into it.
 
-from slr_warp.algorithms.config import (
-    AlgorithmConfig,
-    ExplicitConfig,
-    HIMConfig,
-    ImplicitConfig,
-    NetworkConfig,
-    PPOConfig,
-    PrivilegedConfig,
-    SLRConfig,
-    explicit_baseline,
-    him_baseline,
-    implicit_baseline,
-    paper_network,
-    paper_ppo,
-    paper_slr,
-    ppo_baseline,
-    released_network,
-    released_slr,
-    slr_paper,
-    slr_released,
-    slr_with_explicit,
-    slr_with_implicit,
-)
-from slr_warp.algorithms.factory import (
-    build_algorithm,
-    build_algorithm_and_spec,
-    build_storage,
-    method_spec,
-)
-from slr_warp.algorithms.methods import LatentActorCritic, MethodSpec
-from slr_warp.algorithms.networks import (
-    ActorCritic,
-    PolicyEvaluation,
-    PolicyStep,
-    SLRActorCritic,
-    mlp,
-)
-from slr_warp.algorithms.ppo import PPO, Extension, adaptive_learning_rate, gaussian_kl
-from slr_warp.algorithms.slr import (
-    SLRLoss,
-    sample_negative_indices,
-    triplet_loss_paper,
-    triplet_loss_released,
-)
-from slr_warp.algorithms.storage import Batch, RolloutStorage
+Names resolve on first use, so ``slr_warp.algorithms.config`` (plain dataclasses) loads without torch: the
+command lines check their flags and config before the networks' imports.
+"""
 
-__all__ = [
-    "AlgorithmConfig",
-    "ActorCritic",
-    "Batch",
-    "ExplicitConfig",
-    "Extension",
-    "HIMConfig",
-    "ImplicitConfig",
-    "LatentActorCritic",
-    "MethodSpec",
-    "NetworkConfig",
-    "PPO",
-    "PPOConfig",
-    "PolicyEvaluation",
-    "PolicyStep",
-    "PrivilegedConfig",
-    "RolloutStorage",
-    "SLRActorCritic",
-    "SLRConfig",
-    "SLRLoss",
-    "adaptive_learning_rate",
-    "build_algorithm",
-    "build_algorithm_and_spec",
-    "build_storage",
-    "explicit_baseline",
-    "gaussian_kl",
-    "him_baseline",
-    "implicit_baseline",
-    "method_spec",
-    "mlp",
-    "paper_network",
-    "paper_ppo",
-    "paper_slr",
-    "ppo_baseline",
-    "released_network",
-    "released_slr",
-    "sample_negative_indices",
-    "slr_paper",
-    "slr_released",
-    "slr_with_explicit",
-    "slr_with_implicit",
-    "triplet_loss_paper",
-    "triplet_loss_released",
-]
+from __future__ import annotations
+
+import importlib
+
+_SUBMODULE = {
+    "AlgorithmConfig": "config",
+    "explicit_baseline": "config",
+    "ExplicitConfig": "config",
+    "him_baseline": "config",
+    "HIMConfig": "config",
+    "implicit_baseline": "config",
+    "ImplicitConfig": "config",
+    "NetworkConfig": "config",
+    "paper_network": "config",
+    "paper_ppo": "config",
+    "paper_slr": "config",
+    "ppo_baseline": "config",
+    "PPOConfig": "config",
+    "PrivilegedConfig": "config",
+    "released_network": "config",
+    "released_slr": "config",
+    "slr_paper": "config",
+    "slr_released": "config",
+    "slr_with_explicit": "config",
+    "slr_with_implicit": "config",
+    "SLRConfig": "config",
+    "build_algorithm": "factory",
+    "build_algorithm_and_spec": "factory",
+    "build_storage": "factory",
+    "method_spec": "factory",
+    "LatentActorCritic": "methods",
+    "MethodSpec": "methods",
+    "ActorCritic": "networks",
+    "mlp": "networks",
+    "PolicyEvaluation": "networks",
+    "PolicyStep": "networks",
+    "SLRActorCritic": "networks",
+    "adaptive_learning_rate": "ppo",
+    "Extension": "ppo",
+    "gaussian_kl": "ppo",
+    "PPO": "ppo",
+    "sample_negative_indices": "slr",
+    "SLRLoss": "slr",
+    "triplet_loss_paper": "slr",
+    "triplet_loss_released": "slr",
+    "Batch": "storage",
+    "RolloutStorage": "storage",
+}
+
+__all__ = sorted(_SUBMODULE)
+
+
+def __getattr__(name: str):
+    if name not in _SUBMODULE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_SUBMODULE[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_SUBMODULE))

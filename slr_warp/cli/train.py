@@ -56,22 +56,6 @@ def main(argv: list[str] | None = None) -> int:
     if problems:
         print(f"error: {problems[0]}", file=sys.stderr)
         return 2
-    from slr_warp.envs.device import DeviceError, resolve_device
-
-    try:
-        device = resolve_device(args.device)
-    except DeviceError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-
-    from slr_warp.envs.factory import TerrainSpecError, make_env
-    from slr_warp.runners import distributed as dist_mod
-    from slr_warp.runners.checkpoint import CheckpointError
-    from slr_warp.runners.on_policy_runner import OnPolicyRunner
-
-    distributed, device = dist_mod.from_environment(device)
-    rank = distributed.rank if distributed is not None else 0
-
     cfg = train_config(args.algo, num_envs=args.num_envs, seed=args.seed, terrain=args.terrain)
     cfg.env.randomization = RANDOMIZATIONS[args.randomization]()
     for name, value in CONTROLS[args.control].items():
@@ -101,6 +85,13 @@ def main(argv: list[str] | None = None) -> int:
         cfg.runner.save_interval = args.save_interval
     cfg.runner.capture_policy = args.capture_policy
     cfg.runner.capture_update = args.capture_update
+    from slr_warp.envs.device import DeviceError, resolve_device
+
+    try:
+        device = resolve_device(args.device)
+    except DeviceError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if args.resume:
         log_dir = Path(args.log_dir) if args.log_dir else Path(args.resume).resolve().parent
     else:
@@ -114,6 +105,13 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"error: cannot write the run to '{log_dir}': {problem}", file=sys.stderr)
         return 2
+    from slr_warp.envs.factory import TerrainSpecError, make_env
+    from slr_warp.runners import distributed as dist_mod
+    from slr_warp.runners.checkpoint import CheckpointError
+    from slr_warp.runners.on_policy_runner import OnPolicyRunner
+
+    distributed, device = dist_mod.from_environment(device)
+    rank = distributed.rank if distributed is not None else 0
     import torch
 
     torch.manual_seed(cfg.seed + rank)  # parameters come from rank 0; actions differ per rank
