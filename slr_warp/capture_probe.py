@@ -25,23 +25,17 @@ import json
 import sys
 from collections.abc import Callable
 
-import torch
-import warp as wp
-
 from slr_warp.cli.checks import number_problems
-from slr_warp.cuda_graph import capture
-from slr_warp.envs.device import DeviceError, resolve_device
-from slr_warp.envs.factory import make_env
-from slr_warp.envs.terrain import TerrainSpecError
 from slr_warp.runners.config import ALGORITHMS, train_config
-from slr_warp.runners.on_policy_runner import OnPolicyRunner
 
 Part = tuple[str, Callable[[], object], Callable[[], contextlib.AbstractContextManager], str, bool]
 """(name, function, context it runs in, capture error mode, record on torch's side stream)."""
 
 
-def probe_parts(runner: OnPolicyRunner) -> list[Part]:
-    """The policy step's parts, in probing order."""
+def probe_parts(runner) -> list[Part]:
+    """The policy step's parts, in probing order (``runner``: an :class:`OnPolicyRunner`)."""
+    import torch
+
     env, policy = runner.env, runner.alg.policy
     history = env.history_t if runner.uses_history else None
     n, a = env.num_envs, env.num_actions
@@ -76,6 +70,10 @@ def probe_parts(runner: OnPolicyRunner) -> list[Part]:
 def capture_part(part: Part, device: torch.device, warm_up: int = 3) -> str:
     """Warm ``part`` up eagerly, capture it the way the runner captures its graphs
     (:func:`slr_warp.cuda_graph.capture`) and replay it: "ok" or the error."""
+    import torch
+
+    from slr_warp.cuda_graph import capture
+
     name, fn, context, mode, side_stream = part
     try:
         with context():
@@ -100,6 +98,15 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     for problem in number_problems({"--num-envs": (args.num_envs, ">=1")}):
         p.error(problem)
+    # torch, Warp and the simulator load only once the command line is known to be good
+    import torch
+    import warp as wp
+
+    from slr_warp.envs.device import DeviceError, resolve_device
+    from slr_warp.envs.factory import make_env
+    from slr_warp.envs.terrain import TerrainSpecError
+    from slr_warp.runners.on_policy_runner import OnPolicyRunner
+
     try:
         device = resolve_device(args.device)
     except DeviceError as exc:

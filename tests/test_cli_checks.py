@@ -73,6 +73,25 @@ def test_capture_probe_usage_errors(capsys):
         assert message in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("module, argv, message", [
+    ("slr_warp.bench", ["--help"], "--solver-sweep"),
+    ("slr_warp.bench", ["--device", "cpu", "--steps", "0"], "--steps must be >= 1, got 0"),
+    ("slr_warp.bench", ["--device", "cpu", "--solver-sweep", "10"], "got '10'"),
+    ("slr_warp.capture_probe", ["--num-envs", "0"], "--num-envs must be >= 1"),
+])
+def test_bench_and_probe_answer_usage_before_loading_torch_and_warp(module, argv, message):
+    import subprocess
+    import sys
+
+    script = (f"import sys, {module} as m\n"
+              f"try:\n    m.main({argv!r})\n"
+              "except SystemExit as exc:\n    print(exc)\n"
+              "print('torch' in sys.modules, 'warp' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.stdout.split()[-2:] == ["False", "False"], done.stdout + done.stderr
+    assert message in done.stdout + done.stderr
+
+
 def test_compare_checks_its_evaluation_values(tmp_path, capsys):
     assert compare_main(["--eval-envs", "0", "--out", str(tmp_path)]) == 2
     assert "--eval-envs must be >= 1, got 0" in capsys.readouterr().err
