@@ -42,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--steps": (args.steps, ">=1"),
                                 "--iterations": (args.iterations, ">=1")})
+    if args.json and Path(args.json).is_dir():
+        problems.append(f"--json {args.json}: is a folder; give a file name, e.g. {Path(args.json) / 'bench.json'}")
     problems += output_problems({"--json": Path(args.json).resolve().parent if args.json else None})
     try:
         args.non_colliding = list(go2.leg_geoms(args.non_colliding))  # groups as geom names
@@ -49,11 +51,13 @@ def main(argv: list[str] | None = None) -> int:
         problems.append(f"--non-colliding: {exc}")
     if problems:
         p.error("; ".join(problems))
-    caps = _parse_caps(args.solver_sweep) if args.solver_sweep else None
+    try:
+        caps = _parse_caps(args.solver_sweep) if args.solver_sweep else None
+    except ValueError as exc:
+        p.error(str(exc))
     # torch, Warp and the simulator load only once the command line is known to be good
     from slr_warp.envs.device import DeviceError, resolve_device
     from slr_warp.envs.terrain import TerrainSpecError, terrain_from_spec
-    from slr_warp.throughput import bench_one, device_name
 
     try:
         device = resolve_device(args.device)
@@ -61,6 +65,7 @@ def main(argv: list[str] | None = None) -> int:
             terrain_from_spec(terrain)  # an unknown name or unreadable scene fails here, not after a size
     except (DeviceError, TerrainSpecError) as exc:
         p.error(str(exc))
+    from slr_warp.throughput import bench_one, device_name
     results = {"device": device_name(device), "date": time.strftime("%Y-%m-%d"), "command": " ".join(sys.argv), "runs": []}
     if caps:
         return _main_sweep(args, caps, device, results)
@@ -92,10 +97,10 @@ def _parse_caps(items: list[str]) -> list[tuple[int, ...]]:
         except ValueError:
             values = ()
         if len(values) not in (2, 3):
-            raise SystemExit(f"--solver-sweep takes ITERATIONS,LS_ITERATIONS[,CCD_ITERATIONS] such as 10,20 or "
+            raise ValueError(f"--solver-sweep takes ITERATIONS,LS_ITERATIONS[,CCD_ITERATIONS] such as 10,20 or "
                              f"10,20,8; got {item!r}")
         if min(values) < 1:
-            raise SystemExit(f"--solver-sweep caps must be >= 1, got {item!r}")
+            raise ValueError(f"--solver-sweep caps must be >= 1, got {item!r}")
         caps.append(values)
     return caps
 

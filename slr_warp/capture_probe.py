@@ -24,9 +24,13 @@ import contextlib
 import json
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
-from slr_warp.cli.checks import number_problems
+from slr_warp.cli.checks import number_problems, output_problems
 from slr_warp.runners.config import ALGORITHMS, train_config
+from slr_warp.terrains.config import spec_problem
+
+NEEDS_CUDA = "the capture probe needs a CUDA device (--device cuda): CUDA graphs are not captured on CPU"
 
 Part = tuple[str, Callable[[], object], Callable[[], contextlib.AbstractContextManager], str, bool]
 """(name, function, context it runs in, capture error mode, record on torch's side stream)."""
@@ -96,8 +100,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--algo", default="slr", choices=sorted(ALGORITHMS))
     p.add_argument("--json", default=None, help="write the results here")
     args = p.parse_args(argv)
-    for problem in number_problems({"--num-envs": (args.num_envs, ">=1")}):
-        p.error(problem)
+    problems = number_problems({"--num-envs": (args.num_envs, ">=1")})
+    if args.device == "cpu":
+        problems.append(NEEDS_CUDA)
+    if spec_problem(args.terrain):
+        problems.append(spec_problem(args.terrain))
+    if args.json and Path(args.json).is_dir():
+        problems.append(f"--json {args.json}: is a folder; give a file name, e.g. {Path(args.json) / 'probe.json'}")
+    problems += output_problems({"--json": Path(args.json).resolve().parent if args.json else None})
+    if problems:
+        p.error("; ".join(problems))
     # torch, Warp and the simulator load only once the command line is known to be good
     import torch
     import warp as wp
@@ -112,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     except DeviceError as exc:
         p.error(str(exc))
     if not device.startswith("cuda"):
-        p.error("the capture probe needs a CUDA device (--device cuda): CUDA graphs are not captured on CPU")
+        p.error(NEEDS_CUDA)
     cfg = train_config(args.algo, num_envs=args.num_envs, terrain=args.terrain)
     try:
         env = make_env(cfg, device)

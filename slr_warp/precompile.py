@@ -21,13 +21,14 @@ and the block size it is launched with on CUDA), so that Warp's loader takes the
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 import time
 from pathlib import Path
 
 import warp as wp
 
-from slr_warp.cli.checks import number_problems
+from slr_warp.cli.checks import number_problems, output_problems
 from slr_warp.envs.terrain import TerrainSpecError, terrain_from_spec
 from slr_warp.runners.config import ALGORITHMS
 
@@ -112,7 +113,7 @@ def precompile(arch: int, prefixes: list[str] | None = None, formats: str = "bot
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m slr_warp.precompile", description=__doc__,
+    p = argparse.ArgumentParser(prog="slr-precompile", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
     p.add_argument("--arch", type=int, required=True, help="CUDA compute capability x10: 90 for H100/H200, 80 for A100")
     p.add_argument("--terrain", nargs="+", default=["rough", "plane"], help="terrains whose runs to cover")
@@ -129,8 +130,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.arch not in archs:
         p.error(f"--arch {args.arch}: this Warp build compiles for {', '.join(map(str, archs))} "
                 "(compute capability x10, e.g. 90 for H100/H200)")
-    for problem in number_problems({"--num-envs": (args.num_envs, ">=1")}):
-        p.error(problem)
+    problems = number_problems({"--num-envs": (args.num_envs, ">=1")})
+    for prefix in args.only or ():
+        if importlib.util.find_spec(prefix.split(".")[0]) is None:
+            problems.append(f"--only {prefix}: no package {prefix.split('.')[0]!r} is installed, so no Warp module "
+                            "name starts with it (prefixes such as slr_warp.kernels, mujoco_warp, newton)")
+    if args.cache_dir and Path(args.cache_dir).exists() and not Path(args.cache_dir).is_dir():
+        problems.append(f"--cache-dir {args.cache_dir}: is a file, not a folder")
+    elif args.cache_dir:
+        problems += output_problems({"--cache-dir": args.cache_dir})
+    if problems:
+        p.error("; ".join(problems))
     try:
         for terrain in args.terrain:
             terrain_from_spec(terrain)

@@ -109,11 +109,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.seed is not None and not 0 <= args.seed < 2**32:
         parser.error(f"--seed must be in [0, 2**32), got {args.seed}")
     cfg = config_from_args(parser, args)
-    problems = output_problems({flag: Path(path).resolve().parent if path else None
-                                for flag, path in (("output", args.output), ("--mesh", args.mesh),
-                                                   ("--preview", args.preview))})
+    outputs = {flag: Path(path) for flag, path in (("output", args.output), ("--mesh", args.mesh),
+                                                   ("--preview", args.preview)) if path}
+    for flag, path in outputs.items():
+        if path.is_dir():
+            parser.error(f"{flag} {str(path)!r} is a folder: give a file name inside it")
+    problems = output_problems({flag: path.resolve().parent for flag, path in outputs.items()}, keep=False)
     if problems:
         parser.error(problems[0])
+    for path in outputs.values():
+        path.resolve().parent.mkdir(parents=True, exist_ok=True)
 
     start = time.perf_counter()
     terrain = generate_terrain(cfg)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 # Every cell type the generator knows; a cell's type id is its index in this tuple.
 TERRAIN_TYPES: tuple[str, ...] = (
@@ -179,6 +180,26 @@ PRESETS = {
 """Named configurations for the command line."""
 
 
+SCENE_SUFFIXES = (".usda", ".usdc", ".usd")
+"""File endings of the terrain scenes ``slr-terrain`` writes and ``--terrain`` reads."""
+
+
+def spec_problem(spec: str) -> str | None:
+    """Why ``--terrain spec`` names no terrain (an unknown name, a scene file that is not there), or
+    None. Cheap: nothing is generated or read."""
+    if spec == "plane" or spec in PRESETS:
+        return None
+    if spec.endswith(SCENE_SUFFIXES):
+        path = Path(spec)
+        if path.is_dir():
+            return f"--terrain {spec}: is a folder, not a scene file"
+        if not path.is_file():
+            return f"--terrain {spec}: no such scene file"
+        return None
+    names = ", ".join(["plane", *PRESETS])
+    return f"unknown terrain '{spec}': use one of {names}, or a .usda/.usdc file from slr-terrain"
+
+
 def preset(name: str) -> TerrainConfig:
     """Build the named preset (``rough``, ``flat``, ``all-types``, ``analysis``)."""
     if name not in PRESETS:
@@ -194,6 +215,20 @@ def _is_multiple(value: float, unit: float) -> bool:
 def samples_per(length: float, unit: float) -> int:
     """Number of sample spacings in ``length`` (a checked multiple of ``unit``)."""
     return int(round(length / unit))
+
+
+MAX_SAMPLES = 50_000_000
+"""Most height samples a terrain may have (400 MB as float64; the rough preset has ~1.8 million)."""
+
+
+def _check_sample_count(cfg: TerrainConfig, length_x: float, length_y: float) -> None:
+    """Refuse a grid that would not fit in memory: ``length_x`` x ``length_y`` metres inside the border."""
+    h, border = cfg.horizontal_scale, 2.0 * cfg.border_size
+    count = (length_x + border) / h * ((length_y + border) / h)
+    if count > MAX_SAMPLES:
+        raise ValueError(f"horizontal_scale {h} m gives {count:.3g} height samples over "
+                         f"{length_x + border:g} m x {length_y + border:g} m, more than {MAX_SAMPLES:,}: "
+                         "use a larger horizontal_scale or fewer, smaller cells")
 
 
 def validate_config(cfg: TerrainConfig) -> None:
@@ -213,9 +248,12 @@ def validate_config(cfg: TerrainConfig) -> None:
         raise ValueError(f"border_size {cfg.border_size} m is not a multiple of horizontal_scale {h} m")
     if cfg.layout == "course":
         _validate_course(cfg)
+        length = sum(seg.length for seg in cfg.course_segments)
+        _check_sample_count(cfg, length, cfg.course_width)
         return
     if cfg.level_count < 1 or cfg.column_count < 1:
         raise ValueError(f"level_count and column_count must be >= 1, got {cfg.level_count}, {cfg.column_count}")
+    _check_sample_count(cfg, cfg.level_count * cfg.cell_size, cfg.column_count * cfg.cell_size)
     if not _is_multiple(cfg.cell_size, h) or samples_per(cfg.cell_size, h) % 2 != 0:
         raise ValueError(f"cell_size / horizontal_scale must be an even integer, got {cfg.cell_size} / {h}")
     if cfg.platform_size >= cfg.cell_size:

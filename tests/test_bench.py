@@ -49,8 +49,11 @@ def test_solver_sweep_restores_the_caps_and_reports_iterations(tmp_path, capsys)
         assert 4.0 <= r["contacts_per_world"] <= 32.0
     assert runs[1]["solver_niter_max"] == 1 and runs[1]["share_at_cap"] == 1.0
     for bad in ("10", "10,20,8,1", "10,x", "10,20,0"):
-        with pytest.raises(SystemExit, match="--solver-sweep"):
+        with pytest.raises(SystemExit) as exit_info:
             main(["--device", "cpu", "--solver-sweep", bad])
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err
+        assert "error: --solver-sweep" in err and repr(bad) in err, err
     out = tmp_path / "sweep.json"
     assert main(["--device", "cpu", "--num-envs", "2", "--steps", "2", "--solver-sweep", "3,6", "2,4,8",
                  "--json", str(out)]) == 0

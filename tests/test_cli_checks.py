@@ -1,11 +1,12 @@
 """Bad values on the command line end in an error that names the flag, before any work starts."""
 
 import math
+import zipfile
 
 import pytest
 
 from slr_warp import bench, capture_probe
-from slr_warp.cli.checks import number_problems, output_problems, unwritable
+from slr_warp.cli.checks import input_problems, number_problems, output_problems, unwritable
 from slr_warp.cli.compare import main as compare_main
 from slr_warp.cli.evaluate import main as eval_main
 from slr_warp.terrains.cli import main as terrain_main
@@ -45,9 +46,11 @@ def test_eval_rejects_out_of_range_numbers(argv, message, capsys):
 def test_eval_rejects_an_output_folder_it_cannot_write(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("")
-    assert eval_main(["export", "m.pt", "--out-dir", str(blocker / "x")]) == 2
+    checkpoint = tmp_path / "m.pt"
+    zipfile.ZipFile(checkpoint, "w").close()  # what the checks read of a checkpoint without torch: a zip archive
+    assert eval_main(["export", str(checkpoint), "--out-dir", str(blocker / "x")]) == 2
     assert f"--out-dir: cannot write to '{blocker / 'x'}'" in capsys.readouterr().err
-    assert eval_main(["curves", "run", "--out", str(blocker / "x" / "c.png")]) == 2
+    assert eval_main(["curves", str(tmp_path), "--out", str(blocker / "x" / "c.png")]) == 2
     assert "--out: cannot write to" in capsys.readouterr().err
 
 
@@ -97,6 +100,70 @@ def test_compare_checks_its_evaluation_values(tmp_path, capsys):
     assert "--eval-envs must be >= 1, got 0" in capsys.readouterr().err
     assert compare_main(["--settle-s", "0.5", "--hold-s", "0.2", "--out", str(tmp_path)]) == 2
     assert "--settle-s (0.5) must be shorter than --hold-s (0.2)" in capsys.readouterr().err
+
+
+def test_compare_refuses_repeats_fractions_held_runs_and_bad_terrains_before_training(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    base = ["--num-envs", "2", "--iterations", "1", "--device", "cpu", "--out", str(out)]
+    for argv, message in ((["--seeds", "1", "1"], "--seeds names 1 more than once"),
+                          (["--algos", "ppo", "ppo"], "--algos names ppo more than once"),
+                          (["--final-window", "5"], "--final-window is a fraction of the iterations, in (0, 1], got 5.0"),
+                          (["--terrain", "moon"], "unknown terrain 'moon'")):
+        assert compare_main(base + argv) == 2, argv
+        assert message in capsys.readouterr().err
+        assert not out.exists(), argv
+    (out / "ppo_s1").mkdir(parents=True)
+    (out / "ppo_s1" / "model_1.pt").write_bytes(b"")
+    assert compare_main(base) == 2
+    assert "already holds runs (ppo_s1/model_1.pt, ...)" in capsys.readouterr().err
+
+
+def test_output_checks_can_leave_no_folder_behind(tmp_path):
+    deep = tmp_path / "a" / "b" / "c"
+    assert unwritable(deep, keep=False) is None and not (tmp_path / "a").exists()
+    assert output_problems({"--out": deep}, keep=False) == [] and not (tmp_path / "a").exists()
+    assert unwritable(deep) is None and deep.is_dir()  # kept by default
+
+
+def test_input_paths_are_named_with_what_they_should_be(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "model_3.pt").write_bytes(b"")
+    text = tmp_path / "notes.txt"
+    text.write_text("hello")
+    archive = tmp_path / "ok.pt"
+    zipfile.ZipFile(archive, "w").close()
+    assert input_problems({"checkpoint": tmp_path / "none.pt", "skipped": None}) == [
+        f"checkpoint '{tmp_path / 'none.pt'}' does not exist"]
+    assert input_problems({"checkpoint": run}) == [
+        f"checkpoint '{run}' is a folder: pass one of its model_N.pt checkpoints, e.g. {run / 'model_3.pt'}"]
+    assert input_problems({"policy": tmp_path}, want="torch file") == [f"policy '{tmp_path}' is a folder: pass a file"]
+    assert input_problems({"c": text}, want="torch file") == [
+        f"c '{text}' is not a torch checkpoint or TorchScript file (those are zip archives)"]
+    assert input_problems({"c": archive}, want="torch file") == [] and input_problems({"c": text}) == []
+    assert input_problems({"run folder": text}, want="folder") == [f"run folder '{text}' is not a folder"]
+
+
+def test_terrain_cli_refuses_a_folder_and_a_grid_too_fine_to_hold(tmp_path, capsys):
+    folder = tmp_path / "scene.usda"
+    folder.mkdir()
+    for argv, message in (([str(folder)], "output '" + str(folder) + "' is a folder"),
+                          ([str(tmp_path / "new" / "t.usda"), "--horizontal-scale", "0.0005"],
+                           "more than 50,000,000: use a larger horizontal_scale"),
+                          ([str(tmp_path / "new" / "t.usda"), "--preview", "/proc/none/p.png"], "--preview: cannot write")):
+        with pytest.raises(SystemExit) as exit_info:
+            terrain_main(argv)
+        assert exit_info.value.code == 2
+        assert message in capsys.readouterr().err, argv
+        assert not (tmp_path / "new").exists()
+
+
+def test_bench_and_probe_refuse_a_folder_for_their_json(tmp_path, capsys):
+    for module in (bench, capture_probe):
+        with pytest.raises(SystemExit) as exit_info:
+            module.main(["--device", "cuda", "--json", str(tmp_path)])
+        assert exit_info.value.code == 2
+        assert f"--json {tmp_path}: is a folder; give a file name" in capsys.readouterr().err
 
 
 def test_terrain_cli_seed_range_and_no_abbreviations(tmp_path, capsys):

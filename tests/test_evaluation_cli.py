@@ -195,10 +195,52 @@ def test_foreign_files_and_bad_options_exit_with_2(checkpoints, tmp_path, capsys
     text = tmp_path / "notes.pt"
     text.write_text("not a checkpoint")
     assert main(["velocity", str(text)]) == 2
-    assert "is not a torch checkpoint file" in capsys.readouterr().err
+    assert "is not a torch checkpoint or TorchScript file" in capsys.readouterr().err
     assert main(["terrain", str(checkpoints["slr"]), "--track", "stairs:height=1"]) == 2
     assert "unknown track kind" in capsys.readouterr().err
     assert main(["play", str(checkpoints["slr"]), "--command", "fast"]) == 2
     assert main(["sim2sim", str(checkpoints["slr"]), "--command", "1,2"]) == 2
     assert main(["velocity", str(checkpoints["slr"]), "--settle", "9"]) == 2
     assert main(["velocity", str(checkpoints["slr"]), "--device", "cuda:7"]) == 2
+
+
+def test_input_is_checked_before_anything_runs_and_leaves_no_folder(checkpoints, tmp_path, capsys):
+    good = str(checkpoints["slr"])
+    out = tmp_path / "never"
+    d, usd = ["--out-dir", str(out)], ["--out", str(out / "play.usda")]
+    cases = [
+        (["velocity", good, str(tmp_path / "missing.pt"), *d], "checkpoint #2 '"),  # before the first one runs
+        (["velocity", str(checkpoints["slr"].parent), *d], "is a folder: pass one of its model_N.pt checkpoints, e.g."),
+        (["velocity", good, "--hold", "0.5", "--settle", "1", *d], "--settle (1.0) must be shorter than --hold (0.5)"),
+        (["terrain", good, "--track", "moon", *d], "unknown track kind 'moon'"),
+        (["play", good, "--command", "nan,0,0:4", *usd], "needs finite values, got vx = nan"),
+        (["play", good, "--command", "0,0,0:inf", *usd], "needs finite values, got duration_s = inf"),
+        (["play", good, "--out", str(out / "play.txt")], "give a path ending in .usda, .usdc or .usd"),
+        (["play", good, "--terrain", "moon", *usd], "unknown terrain 'moon'"),
+        (["sim2sim", good, "--command", "nan,0,0", *d], "expected three finite numbers VX,VY,YAW"),
+        (["sim2sim", good, "--metadata", str(tmp_path / "none.json"), *d], "--metadata '"),
+        (["curves", str(tmp_path / "no_run"), "--out", str(out / "c.png")], "run folder '"),
+    ]
+    for argv, message in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert message in err, (argv, err)
+        assert not out.exists(), argv  # a refused command leaves no output folder
+    # good input still gets its output folder, made when the results are written
+    assert main(["export", good, "--out-dir", str(out / "deep" / "exported")]) == 0
+    assert (out / "deep" / "exported" / "policy.onnx").is_file()
+
+
+def test_bad_onnx_and_metadata_are_named(exported, tmp_path):
+    pytest.importorskip("onnxruntime")
+    from slr_warp.evaluation.sim2sim import Sim2SimProtocol, run_sim2sim
+
+    junk = tmp_path / "junk.onnx"
+    junk.write_bytes(b"not a model")
+    with pytest.raises(ValueError, match="'.*junk.onnx' is not a loadable ONNX policy"):
+        run_sim2sim(junk, Sim2SimProtocol(duration_s=0.1), exported / "policy.json")
+    meta = json.loads((exported / "policy.json").read_text())
+    del meta["kp"]
+    (tmp_path / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"meta.json' has no entry 'kp': pass the .json that export writes"):
+        run_sim2sim(exported / "policy.onnx", Sim2SimProtocol(duration_s=0.1), tmp_path / "meta.json")

@@ -56,7 +56,9 @@ def test_cli_rejects_bad_values_as_usage_errors(capsys):
     for argv, message in ((["--arch", "91"], r"--arch 91: this Warp build compiles for .*90"),
                           (["--arch", "90", "--num-envs", "0"], "--num-envs must be >= 1"),
                           (["--arch", "90", "--terrain", "moon"], "unknown terrain 'moon'"),
-                          (["--arch", "90", "--algo", "dreamer"], "invalid choice: 'dreamer'")):
+                          (["--arch", "90", "--algo", "dreamer"], "invalid choice: 'dreamer'"),
+                          (["--arch", "90", "--only", "nomatch"], "--only nomatch: no package 'nomatch' is installed"),
+                          (["--arch", "90", "--cache-dir", __file__], "is a file, not a folder")):
         with pytest.raises(SystemExit) as exit_info:
             precompile.main(argv)
         assert exit_info.value.code == 2

@@ -166,6 +166,34 @@ def test_cli_config_errors_come_before_the_heavy_imports_and_leave_no_run_folder
         assert not run.exists()
 
 
+def test_cli_refuses_a_bad_terrain_or_checkpoint_before_building_anything(tmp_path, capsys, monkeypatch):
+    import slr_warp.envs.factory as factory
+    from slr_warp.runners.config import to_json
+
+    def no_env(*args, **kwargs):
+        raise AssertionError("the env was built before the input was checked")
+
+    monkeypatch.setattr(factory, "make_env", no_env)
+    other = tmp_path / "other" / "model_5.pt"
+    other.parent.mkdir()
+    torch.save({"config": to_json(train_config("ppo", num_envs=2))}, other)  # a checkpoint of another method
+    run = tmp_path / "run"
+    base = ["--device", "cpu", "--num-envs", "2", "--max-iterations", "1"]
+    cases = [
+        (["--terrain", "moon", "--log-dir", str(run)], "unknown terrain 'moon'"),
+        (["--terrain", str(tmp_path / "missing.usda"), "--log-dir", str(run)], "missing.usda: no such scene file"),
+        (["--resume", str(run / "model_5.pt")], "does not exist"),  # its folder would be the run folder
+        (["--resume", str(other)], "another configuration"),
+        (["--set", "algorithm.ppo.num_steps_per_env=0", "--log-dir", str(run)], "num_steps_per_env must be >= 1, got 0"),
+        (["--num-envs", "1", "--set", "algorithm.ppo.num_steps_per_env=2", "--log-dir", str(run)],
+         "a rollout of 2 samples (--num-envs x algorithm.ppo.num_steps_per_env) cannot fill 4 minibatches"),
+    ]
+    for argv, message in cases:
+        assert train_main(base + argv) == 2, argv
+        assert message in capsys.readouterr().err, argv
+        assert not run.exists(), argv
+
+
 def test_algorithm_names_resolve_on_first_use():
     import slr_warp.algorithms as algorithms
     from slr_warp.algorithms import ppo, slr

@@ -84,10 +84,12 @@ class PPOConfig:
             raise ValueError(f"unknown schedule {self.schedule!r}")
         if self.advantage_normalization not in ("batch", "minibatch", "none"):
             raise ValueError(f"unknown advantage_normalization {self.advantage_normalization!r}")
-        if self.num_mini_batches < 1 or self.num_learning_epochs < 1:
-            raise ValueError("num_mini_batches and num_learning_epochs must be >= 1")
+        for name in ("num_steps_per_env", "num_mini_batches", "num_learning_epochs"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not self.lr_min <= self.learning_rate <= self.lr_max:
-            raise ValueError("learning_rate must lie in [lr_min, lr_max]")
+            raise ValueError(f"learning_rate must lie in [lr_min, lr_max] = [{self.lr_min}, {self.lr_max}], "
+                             f"got {self.learning_rate}")
 
 
 @dataclass

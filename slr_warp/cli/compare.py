@@ -123,6 +123,17 @@ def report_table(report: dict[str, Any]) -> str:
     return f"{title}\n\n{markdown_table(rows, labels='method')}\n"
 
 
+def _repeat_problems(args) -> list[str]:
+    """A method or seed given twice would train twice into one run folder."""
+    problems = []
+    for flag, values in (("--algos", args.algos), ("--seeds", args.seeds)):
+        repeated = sorted({v for v in values if values.count(v) > 1})
+        if repeated:
+            problems.append(f"{flag} names {', '.join(map(str, repeated))} more than once: each (method, seed) "
+                            "trains into its own folder once")
+    return problems
+
+
 def main(argv: list[str] | None = None) -> int:
     from slr_warp.cli.checks import number_problems, output_problems
 
@@ -137,7 +148,26 @@ def main(argv: list[str] | None = None) -> int:
     if args.settle_s >= args.hold_s:
         problems.append(f"--settle-s ({args.settle_s}) must be shorter than --hold-s ({args.hold_s}): "
                         "nothing would be measured")
-    problems += output_problems({"--out": args.out})
+    if not problems and args.final_window > 1:
+        problems.append(f"--final-window is a fraction of the iterations, in (0, 1], got {args.final_window}")
+    problems += _repeat_problems(args)
+    from slr_warp.terrains.config import spec_problem
+
+    if spec_problem(args.terrain):
+        problems.append(spec_problem(args.terrain))
+    held = sorted(Path(args.out).glob("*_s*/model_*.pt")) if Path(args.out).is_dir() else []
+    if held:
+        problems.append(f"--out {args.out} already holds runs ({held[0].relative_to(args.out)}, ...): their "
+                        "curves would mix with the new ones; pass another --out")
+    if not problems:
+        from slr_warp.envs.device import DeviceError, resolve_device
+
+        try:
+            resolve_device(args.device)
+        except DeviceError as exc:
+            problems.append(str(exc))
+    if not problems:
+        problems += output_problems({"--out": args.out})
     if problems:
         for problem in problems:
             print(f"error: {problem}", file=sys.stderr)

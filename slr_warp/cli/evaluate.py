@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -146,12 +147,9 @@ def _latent(args: argparse.Namespace) -> None:
 
 def _curves(args: argparse.Namespace) -> None:
     from slr_warp.evaluation.curves import DEFAULT_TAGS, parse_run_argument, plot_curves, read_run
-    from slr_warp.evaluation.loading import EvaluationError
 
     tags = tuple(args.tags) if args.tags else DEFAULT_TAGS
     out = Path(args.out)
-    if out.suffix.lower() != ".png":
-        raise EvaluationError(f"--out {args.out!r}: the plot is a PNG, give a path ending in .png")
     runs = []
     for text in args.runs:
         label, path = parse_run_argument(text)
@@ -160,7 +158,7 @@ def _curves(args: argparse.Namespace) -> None:
     missing = [tag for tag in tags if tag not in logged]
     if missing and (args.tags or len(missing) == len(tags)):  # a default tag a run does not log (a plane run's
         # terrain level) is left out of the plot; one asked for by name is an error
-        raise EvaluationError(f"--tags: no run logged {', '.join(missing)} (TensorBoard tags such as "
+        raise ValueError(f"--tags: no run logged {', '.join(missing)} (TensorBoard tags such as "
                               f"{', '.join(DEFAULT_TAGS)})")
     summary = plot_curves(runs, out, tags, window=args.smooth)
     out.with_suffix(".json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -190,15 +188,8 @@ def _sim2sim(args: argparse.Namespace) -> None:
     from slr_warp.evaluation.loading import EvaluationError, is_torchscript
     from slr_warp.evaluation.sim2sim import Sim2SimProtocol, run_sim2sim
 
-    try:
-        command = tuple(float(x) for x in args.command.split(","))
-    except ValueError:
-        command = ()
-    if len(command) != 3:
-        raise EvaluationError(f"--command {args.command!r}: expected VX,VY,YAW (e.g. 0.5,0,0)")
+    command = _sim2sim_command(args.command)
     path = Path(args.policy)
-    if not path.is_file():
-        raise EvaluationError(f"policy file '{path}' does not exist")
     metadata = args.metadata
     if path.suffix != ".onnx":
         if is_torchscript(path):
@@ -224,17 +215,27 @@ def _sim2sim(args: argparse.Namespace) -> None:
     _print_report({"json": out})
 
 
+def _sim2sim_command(text: str) -> tuple[float, float, float]:
+    """``--command VX,VY,YAW`` -> three finite floats (ValueError names the flag)."""
+    try:
+        command = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        command = ()
+    if len(command) != 3 or not all(math.isfinite(x) for x in command):
+        raise ValueError(f"--command {text!r}: expected three finite numbers VX,VY,YAW (e.g. 0.5,0,0)")
+    return command
+
+
 COMMANDS = {"velocity": _velocity, "terrain": _terrain, "latent": _latent, "curves": _curves,
             "export": _export, "play": _play, "sim2sim": _sim2sim}
 
 
 def _input_errors() -> tuple[type[BaseException], ...]:
+    """What a subcommand raises for bad input: the project's errors are ValueErrors (a bad
+    checkpoint, terrain, track or policy file) except the device's."""
     from slr_warp.envs.device import DeviceError
-    from slr_warp.envs.terrain import TerrainSpecError
-    from slr_warp.evaluation.loading import EvaluationError
-    from slr_warp.runners.checkpoint import CheckpointError
 
-    return (EvaluationError, CheckpointError, TerrainSpecError, DeviceError, FileNotFoundError, ValueError)
+    return (ValueError, FileNotFoundError, DeviceError)
 
 
 # option -> rule (see slr_warp.cli.checks), for whichever subcommand has it
@@ -245,16 +246,105 @@ NUMBER_RULES = {
 }
 
 
+def _inputs(paths: str | list[str], what: str) -> dict[str, str]:
+    """One positional input or several ("checkpoint #2") as {name in messages: path}."""
+    if isinstance(paths, str):
+        return {what: paths}
+    return {f"{what} #{i + 1}" if len(paths) > 1 else what: path for i, path in enumerate(paths)}
+
+
+def _velocity_problems(args: argparse.Namespace) -> list[str]:
+    from slr_warp.cli.checks import input_problems
+
+    problems = input_problems(_inputs(args.checkpoint, "checkpoint"), want="torch file")
+    if args.settle >= args.hold:  # both already known to be finite
+        problems.append(f"--settle ({args.settle}) must be shorter than --hold ({args.hold})")
+    return problems
+
+
+def _checkpoint_problems(args: argparse.Namespace) -> list[str]:
+    from slr_warp.cli.checks import input_problems
+
+    return input_problems(_inputs(args.checkpoint, "checkpoint"), want="torch file")
+
+
+def _terrain_problems(args: argparse.Namespace) -> list[str]:
+    from slr_warp.evaluation.terrain_suite import parse_track
+
+    problems = _checkpoint_problems(args)
+    for text in args.track or ():
+        try:
+            parse_track(text)
+        except ValueError as exc:
+            problems.append(str(exc))
+    return problems
+
+
+def _curves_problems(args: argparse.Namespace) -> list[str]:
+    from slr_warp.cli.checks import input_problems
+    from slr_warp.evaluation.curves import parse_run_argument
+
+    runs = {}
+    for text in args.runs:
+        label, path = parse_run_argument(text)
+        runs[f"run folder ({label})" if label else "run folder"] = path
+    problems = input_problems(runs, want="folder")
+    if Path(args.out).suffix.lower() != ".png":
+        problems.append(f"--out {args.out!r}: the plot is a PNG, give a path ending in .png")
+    return problems
+
+
+def _play_problems(args: argparse.Namespace) -> list[str]:
+    from slr_warp.cli.checks import input_problems
+    from slr_warp.evaluation.command_script import parse_segment
+    from slr_warp.terrains.config import spec_problem
+
+    problems = input_problems({"policy file": args.policy}, want="torch file")
+    if args.out and not args.out.endswith((".usda", ".usdc", ".usd")):
+        problems.append(f"--out {args.out!r}: the recording is a USD file, give a path ending in .usda, .usdc or .usd")
+    if args.terrain != "tests" and spec_problem(args.terrain):
+        problems.append(f"{spec_problem(args.terrain)} (or tests: the terrain-test tracks)")
+    for text in args.command or ():
+        try:
+            parse_segment(text)
+        except ValueError as exc:
+            problems.append(f"--command: {exc}")
+    return problems
+
+
+def _sim2sim_problems(args: argparse.Namespace) -> list[str]:
+    from slr_warp.cli.checks import input_problems
+
+    problems = input_problems({"policy file": args.policy, "--metadata": args.metadata})
+    try:
+        _sim2sim_command(args.command)
+    except ValueError as exc:
+        problems.append(str(exc))
+    return problems
+
+
+# subcommand -> the checks of its inputs and option values
+INPUT_CHECKS = {"velocity": _velocity_problems, "terrain": _terrain_problems, "latent": _checkpoint_problems,
+                "export": _checkpoint_problems, "curves": _curves_problems, "play": _play_problems,
+                "sim2sim": _sim2sim_problems}
+
+
 def _input_problems(args: argparse.Namespace) -> list[str]:
-    """Out-of-range numbers and output folders that cannot be written, as messages."""
+    """What is wrong with the command line before any work: numbers out of range, then inputs that
+    are not there and option values that cannot be read, then output folders that cannot be
+    written (tested without leaving folders behind)."""
     from slr_warp.cli.checks import number_problems, output_problems
 
     values = {"--" + name.replace("_", "-"): (getattr(args, name), rule)
               for name, rule in NUMBER_RULES.items() if hasattr(args, name)}
+    problems = number_problems(values)
+    if not problems:
+        problems = INPUT_CHECKS[args.subcommand](args)
+    if problems:
+        return problems
     out = getattr(args, "out", None)
-    return number_problems(values) + output_problems({
-        "--out-dir": getattr(args, "out_dir", None), "--out": str(Path(out).resolve().parent) if out else None,
-    })
+    return output_problems({"--out-dir": getattr(args, "out_dir", None),
+                            "--out": str(Path(out).resolve().parent) if out else None}, keep=False)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -263,17 +353,17 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
         return int(exc.code or 0)
-    if not args.verbose:
-        import logging
-
-        import warp as wp
-
-        wp.config.log_level = logging.WARNING
     problems = _input_problems(args)
     if problems:
         for problem in problems:
             print(f"error: {problem}", file=sys.stderr)
         return 2
+    if not args.verbose and args.subcommand != "curves":  # curves reads logs only
+        import logging
+
+        import warp as wp
+
+        wp.config.log_level = logging.WARNING
     errors = _input_errors()
     try:
         if hasattr(args, "device"):

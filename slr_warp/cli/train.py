@@ -85,6 +85,16 @@ def main(argv: list[str] | None = None) -> int:
         cfg.runner.save_interval = args.save_interval
     cfg.runner.capture_policy = args.capture_policy
     cfg.runner.capture_update = args.capture_update
+    from slr_warp.terrains.config import spec_problem
+
+    problem = spec_problem(cfg.terrain)
+    samples, minibatches = cfg.env.num_envs * cfg.algorithm.ppo.num_steps_per_env, cfg.algorithm.ppo.num_mini_batches
+    if problem is None and samples < minibatches:
+        problem = (f"a rollout of {samples} samples (--num-envs x algorithm.ppo.num_steps_per_env) cannot fill "
+                   f"{minibatches} minibatches (algorithm.ppo.num_mini_batches)")
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     from slr_warp.envs.device import DeviceError, resolve_device
 
     try:
@@ -101,13 +111,20 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: --log-dir {log_dir} already holds a run's checkpoints ({held[0].name}, ...): pass "
                   f"--resume {log_dir}/model_N.pt to continue it, or another --log-dir for a new run", file=sys.stderr)
             return 2
+    from slr_warp.runners import checkpoint as ckpt
+
+    if args.resume:  # a missing, foreign or mismatched checkpoint is refused before anything is built
+        try:
+            ckpt.check_compatible(ckpt.read(Path(args.resume)), cfg)
+        except ckpt.CheckpointError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     problem = unwritable(log_dir)
     if problem:
         print(f"error: cannot write the run to '{log_dir}': {problem}", file=sys.stderr)
         return 2
     from slr_warp.envs.factory import TerrainSpecError, make_env
     from slr_warp.runners import distributed as dist_mod
-    from slr_warp.runners.checkpoint import CheckpointError
     from slr_warp.runners.on_policy_runner import OnPolicyRunner
 
     distributed, device = dist_mod.from_environment(device)
@@ -124,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.resume:
         try:
             runner.load(args.resume)
-        except CheckpointError as exc:
+        except ckpt.CheckpointError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
     remaining = cfg.runner.max_iterations - runner.iteration

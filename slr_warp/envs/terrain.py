@@ -68,9 +68,12 @@ def terrain_from_spec(spec: str, seed: int = 1) -> HeightfieldTerrain | None:
     from slr_warp.terrains import config as tcfg
     from slr_warp.terrains.generator import generate_terrain
 
+    problem = tcfg.spec_problem(spec)
+    if problem:
+        raise TerrainSpecError(problem)
     if spec == "plane":
         return None
-    if spec.endswith((".usda", ".usdc", ".usd")):
+    if spec.endswith(tcfg.SCENE_SUFFIXES):
         from slr_warp.terrains.usd_io import TerrainFileError, read_terrain_usd  # needs usd-core
 
         try:
@@ -78,11 +81,8 @@ def terrain_from_spec(spec: str, seed: int = 1) -> HeightfieldTerrain | None:
         except (TerrainFileError, OSError) as exc:
             raise TerrainSpecError(f"--terrain {spec}: {exc}") from exc
         return HeightfieldTerrain(terrain, curriculum=terrain.level_count > 1)
-    if spec in tcfg.PRESETS:
-        cfg = tcfg.preset(spec)
-        cfg.seed = seed
-        terrain = generate_terrain(cfg)
-        return HeightfieldTerrain(terrain, curriculum=spec in ("rough", "all-types"))
-    names = ", ".join(["plane", *tcfg.PRESETS])
-    raise TerrainSpecError(f"unknown terrain '{spec}': use one of {names}, or a .usda/.usdc file from slr-terrain")
+    cfg = tcfg.preset(spec)
+    cfg.seed = seed
+    terrain = generate_terrain(cfg)
+    return HeightfieldTerrain(terrain, curriculum=spec in ("rough", "all-types"))
 

@@ -97,18 +97,27 @@ def run_sim2sim(onnx_path: str | Path, protocol: Sim2SimProtocol = Sim2SimProtoc
         meta = json.loads(meta_file.read_text())
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(f"policy metadata '{meta_file}' is not the JSON that export writes beside the .onnx ({exc})") from exc
-    session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
-    input_name, output_name = meta["input"]["name"], meta["output"]["name"]
+    try:
+        input_name, output_name = meta["input"]["name"], meta["output"]["name"]
+        sim_dt, decimation, obs_clip = float(meta["sim_dt"]), int(meta["decimation"]), float(meta["observation_clip"])
+        default = np.asarray(meta["default_joint_pos"], dtype=np.float64)
+        scales = np.asarray(meta["observation_scales"], dtype=np.float64)
+        kp, kd = np.asarray(meta["kp"], dtype=np.float64), np.asarray(meta["kd"], dtype=np.float64)
+        effort = np.asarray(meta["effort_limit"], dtype=np.float64)
+        history_length = int(meta["history_length"])
+        scale = np.asarray(meta.get("joint_action_scale", [meta["action_scale"]] * 12), dtype=np.float64)
+        weight, clip = float(meta.get("action_filter", 0.0)), float(meta["action_clip"])
+    except (KeyError, TypeError, ValueError) as exc:
+        what = f"has no entry {exc}" if isinstance(exc, KeyError) else f"holds a value of the wrong kind ({exc})"
+        raise ValueError(f"policy metadata '{meta_file}' {what}: pass the .json that export writes beside the "
+                         ".onnx") from exc
+    try:
+        session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime's own error types: not a model, a damaged file, ...
+        raise ValueError(f"'{onnx_path}' is not a loadable ONNX policy ({str(exc).splitlines()[0]})") from exc
     model = build_mujoco_model()
-    model.opt.timestep = float(meta["sim_dt"])
+    model.opt.timestep = sim_dt
     data = mujoco.MjData(model)
-    default = np.asarray(meta["default_joint_pos"], dtype=np.float64)
-    scales = np.asarray(meta["observation_scales"], dtype=np.float64)
-    kp, kd = np.asarray(meta["kp"]), np.asarray(meta["kd"])
-    effort = np.asarray(meta["effort_limit"])
-    history_length = int(meta["history_length"])
-    scale = np.asarray(meta.get("joint_action_scale", [meta["action_scale"]] * 12), dtype=np.float64)
-    weight, clip = float(meta.get("action_filter", 0.0)), float(meta["action_clip"])
     if not 0.0 <= weight < 1.0:
         raise ValueError(f"{onnx_path}: action_filter must lie in [0, 1), the metadata says {weight}")
     command = np.asarray(protocol.command, dtype=np.float64)
@@ -121,10 +130,10 @@ def run_sim2sim(onnx_path: str | Path, protocol: Sim2SimProtocol = Sim2SimProtoc
     mujoco.mj_forward(model, data)
     last_action = np.zeros(12)
     history = None
-    steps = int(round(protocol.duration_s / (model.opt.timestep * meta["decimation"])))
+    steps = int(round(protocol.duration_s / (sim_dt * decimation)))
     fell_at, heights = None, []
     for step in range(steps):
-        obs = observation(data.qpos, data.qvel, command, last_action, default, scales, meta["observation_clip"])
+        obs = observation(data.qpos, data.qvel, command, last_action, default, scales, obs_clip)
         if history is None:  # after a reset every row holds the first observation
             history = np.repeat(obs[None], history_length, 0)
         else:
@@ -133,15 +142,15 @@ def run_sim2sim(onnx_path: str | Path, protocol: Sim2SimProtocol = Sim2SimProtoc
         target, last_action = targets_and_action(
             out, output_name == "actions", last_action, default, scale, weight, clip
         )
-        for _ in range(int(meta["decimation"])):
+        for _ in range(decimation):
             torque = kp * (target - data.qpos[7:19]) - kd * data.qvel[6:18]
             data.qfrc_applied[6:18] = np.clip(torque, -effort, effort)
             mujoco.mj_step(model, data)
         heights.append(float(data.qpos[2]))
         if _fallen(data, trunk, ground, protocol.max_tilt_rad):
-            fell_at = (step + 1) * model.opt.timestep * meta["decimation"]
+            fell_at = (step + 1) * sim_dt * decimation
             break
-    duration = steps * model.opt.timestep * meta["decimation"]
+    duration = steps * sim_dt * decimation
     return _summary(data, command, protocol, fell_at, duration, heights, onnx_path)
 
 
