@@ -25,7 +25,7 @@ def test_unwritable_folders(tmp_path):
     assert unwritable(tmp_path / "new" / "deep") is None and (tmp_path / "new" / "deep").is_dir()
     blocker = tmp_path / "file"
     blocker.write_text("")
-    assert unwritable(blocker / "sub")  # a file where a folder should be
+    assert unwritable(blocker / "sub") == unwritable(blocker) == f"'{blocker}' is a file, not a folder"
     assert not list((tmp_path / "new" / "deep").iterdir())  # the probe file is gone
     problems = output_problems({"--ok": tmp_path / "new", "--none": None, "--bad": blocker / "sub"})
     assert problems == [f"--bad: cannot write to '{blocker / 'sub'}': {unwritable(blocker / 'sub')}"]

@@ -39,6 +39,9 @@ def unwritable(folder: str | Path, keep: bool = True) -> str | None:
     that still check other input before they write)."""
     folder = Path(folder)
     missing = [p for p in (folder, *folder.parents) if not p.exists()]
+    blocking = next((p for p in (folder, *folder.parents) if p.exists()), None)
+    if blocking is not None and not blocking.is_dir():
+        return f"'{blocking}' is a file, not a folder"
     try:
         folder.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".write_test_", dir=folder)  # unique: processes may probe at once
