@@ -232,3 +232,9 @@ def test_sim2sim_names_metadata_that_is_not_json(tmp_path):
     meta.write_text("not json")
     with pytest.raises(ValueError, match=r"policy metadata '.*notes.json' is not the JSON that export writes"):
         run_sim2sim(tmp_path / "policy.onnx", Sim2SimProtocol(duration_s=0.1), meta)
+
+
+def test_eval_reports_a_subcommand_flag_with_that_subcommand_usage(capsys):
+    assert eval_main(["velocity", "x.pt", "--bogus"]) == 2
+    err = capsys.readouterr().err
+    assert "usage: slr-eval velocity" in err and "slr-eval velocity: error: unrecognized arguments: --bogus" in err

@@ -95,6 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--command", default="0.5,0,0", metavar="VX,VY,YAW")
     s.add_argument("--duration", type=float, default=10.0, help="seconds")
     s.add_argument("--out-dir", default=None, help="default: the policy's folder")
+    p.subcommands = sub.choices  # name -> parser, so that a subcommand's own usage goes with its errors
     return p
 
 
@@ -350,7 +351,10 @@ def _input_problems(args: argparse.Namespace) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` and run one subcommand; 0 on success, 2 on bad input."""
     try:
-        args = build_parser().parse_args(argv)
+        parser = build_parser()
+        args, extra = parser.parse_known_args(argv)
+        if extra:
+            parser.subcommands[args.subcommand].error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
         return int(exc.code or 0)
     problems = _input_problems(args)
