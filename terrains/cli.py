@@ -11,6 +11,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from dataclasses import replace
@@ -87,7 +88,9 @@ def config_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace):
     try:
         validate_config(cfg)
     except ValueError as error:
-        parser.error(str(error))
+        flags = [f"--{flag.replace('_', '-')}" for flag, name in {**_GRID_FLAGS, **_COMMON_FLAGS}.items()
+                 if re.search(rf"\b{name}\b", str(error))]  # the config field names in the message, as flags
+        parser.error(f"{error} (set by {', '.join(flags)})" if flags else str(error))
     return cfg
 
 

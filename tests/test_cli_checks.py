@@ -169,7 +169,9 @@ def test_bench_and_probe_refuse_a_folder_for_their_json(tmp_path, capsys):
 def test_terrain_cli_seed_range_and_no_abbreviations(tmp_path, capsys):
     out = str(tmp_path / "t.usda")
     for argv, message in (([out, "--seed", "-1"], "--seed must be in [0, 2**32), got -1"),
-                          ([out, "--lev", "2"], "unrecognized arguments: --lev 2")):
+                          ([out, "--lev", "2"], "unrecognized arguments: --lev 2"),
+                          ([out, "--levels", "0"], "must be >= 1, got 0, 20 (set by --levels, --columns)"),
+                          ([out, "--cell-size", "nan"], "cell_size must be positive, got nan (set by --cell-size)")):
         with pytest.raises(SystemExit) as exit_info:
             terrain_main(argv)
         assert exit_info.value.code == 2
