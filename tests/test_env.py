@@ -206,6 +206,14 @@ def test_cuda_without_gpu_is_a_clear_error():
         resolve_device("cuda")
     with pytest.raises(DeviceError, match="unknown device"):
         resolve_device("tpu")
+    import subprocess
+    import sys
+
+    script = ("from slr_warp.envs.device import DeviceError, resolve_device\n"
+              "try:\n    resolve_device('cuda')\nexcept DeviceError as exc:\n    print(exc)")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert "torch sees no CUDA device" in done.stdout, done.stdout + done.stderr
+    assert "initialized" not in done.stdout + done.stderr  # Warp is not started (its banner) to say so
 
 
 def test_set_commands_reaches_the_observation_at_once_and_stays():

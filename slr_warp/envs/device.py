@@ -24,10 +24,13 @@ def resolve_device(name: str) -> str:
         if not suffix.isdigit():
             raise DeviceError(f"--device {name}: use cuda or cuda:N with N a GPU index (0, 1, ...)")
         index = int(suffix)
-        if not wp.is_cuda_available() or not torch.cuda.is_available():
+        # torch first: without a CUDA torch Warp is not asked (starting Warp prints its banner)
+        torch_cuda = torch.cuda.is_available()
+        warp_cuda = torch_cuda and wp.is_cuda_available()
+        if not warp_cuda:
+            seen = "torch sees no CUDA device" if not torch_cuda else "torch sees CUDA, Warp does not"
             raise DeviceError(
-                f"--device {name} was requested but no CUDA GPU is usable here "
-                f"(warp sees CUDA: {wp.is_cuda_available()}, torch sees CUDA: {torch.cuda.is_available()}). "
+                f"--device {name} was requested but no CUDA GPU is usable here ({seen}). "
                 "Run with --device cpu, or on a machine with an NVIDIA GPU and a CUDA build of torch."
             )
         count = wp.get_cuda_device_count()
