@@ -165,3 +165,10 @@ def test_history_only_fill_leaves_other_envs():
     after = history.numpy()
     np.testing.assert_array_equal(after[1:], before[1:])
     np.testing.assert_array_equal(after[0], np.ones((H, D)))
+
+
+def test_step_counter_advances_by_one_per_launch():
+    counter = wp.array([41], dtype=int, device="cpu")
+    for _ in range(3):
+        wp.launch(obs_k.advance_counter_kernel, dim=1, outputs=[counter], device="cpu")
+    assert counter.numpy()[0] == 44

@@ -180,12 +180,13 @@ def test_heavier_payload_stands_lower():
     assert heights[3.0] < heights[0.0] - 0.005
 
 
-def perturb(step, push=1, force=1, counter=0, interval=5, n=64, substeps=2):
+def perturb(step, push=1, force=1, counter=0, interval=5, n=64, substeps=2, force_interval=None):
     joint_qd = wp.zeros(n * 18, dtype=float)
     external = wp.array(np.full((n, 3), 99.0, np.float32), dtype=wp.vec3)
     left = wp.array(np.full(n, 7, np.int32), dtype=wp.int32)
     wp.launch(dr_k.perturbation_kernel, dim=n,
-              inputs=[wp.array(np.full(n, step, np.int32), dtype=wp.int32), 18, push, interval, 1.0, force, interval,
+              inputs=[wp.array(np.full(n, step, np.int32), dtype=wp.int32), 18, push, interval, 1.0, force,
+                      interval if force_interval is None else force_interval,
                       wp.vec2(-30.0, 30.0), substeps, 3, wp.array([counter], dtype=int)],
               outputs=[joint_qd, external, left])
     return joint_qd.numpy().reshape(n, 18), external.numpy(), left.numpy()
@@ -201,6 +202,11 @@ def test_pushes_and_forces_only_on_their_interval():
     assert np.all(qd == 0) and not np.any(f == 99.0) and np.all(left == 2)  # episode start: drawn, no push
     qd, f, left = perturb(step=5, push=0, force=0)
     assert np.all(qd == 0) and np.all(f == 0.0) and np.all(left == 0)
+    # each disturbance keeps its own interval: pushes every 5 steps, forces every 3
+    qd, f, left = perturb(step=10, force_interval=3)
+    assert covers(qd[:, :2].ravel(), -1.0, 1.0, frac=0.2) and np.all(f == 99.0) and np.all(left == 7)
+    qd, f, left = perturb(step=9, force_interval=3)
+    assert np.all(qd == 0) and covers(f.ravel(), -30.0, 30.0, frac=0.2) and np.all(left == 2)
 
 
 def test_env_applies_the_disturbance_for_one_physics_step_every_interval():

@@ -79,7 +79,7 @@ def test_trunk_contact_can_be_switched_off():
     assert done[0] == 0 and reason[0] == 0
 
 
-def run_reset(done, origin, counter=0, seed=1, factor=(0.5, 1.5)):
+def run_reset(done, origin, counter=0, seed=1, factor=(0.5, 1.5), lin_vel=0.5, ang_vel=0.5):
     n = len(done)
     joint_q = wp.array(np.full(n * COORD, 9.0, np.float32))
     joint_qd = wp.array(np.full(n * DOF, 9.0, np.float32))
@@ -90,7 +90,7 @@ def run_reset(done, origin, counter=0, seed=1, factor=(0.5, 1.5)):
         reset_k.reset_state_kernel, dim=n,
         inputs=[
             wp.array(np.array(done, np.int32), dtype=wp.int32), wp.array(origin, dtype=wp.vec3), wp.array(default),
-            0.42, 1.0, 1, wp.vec2(*factor), 0.5, 0.5, COORD, DOF, seed, wp.array([counter], dtype=int),
+            0.42, 1.0, 1, wp.vec2(*factor), lin_vel, ang_vel, COORD, DOF, seed, wp.array([counter], dtype=int),
         ],
         outputs=[joint_q, joint_qd, steps, mask], device="cpu",
     )
@@ -103,7 +103,7 @@ def test_reset_touches_only_done_worlds_and_samples_in_ranges():
     done = np.zeros(n, np.int32)
     done[::2] = 1
     origin = np.random.default_rng(0).uniform(-5, 5, (n, 3)).astype(np.float32)
-    q, qd, steps, mask, default = run_reset(done, origin)
+    q, qd, steps, mask, default = run_reset(done, origin, lin_vel=0.5, ang_vel=0.1)
     r = done == 1
     assert np.all(q[~r] == 9.0) and np.all(qd[~r] == 9.0) and np.all(steps[~r] == 77)
     assert np.all(steps[r] == 0)
@@ -117,14 +117,16 @@ def test_reset_touches_only_done_worlds_and_samples_in_ranges():
     assert ratio.min() >= 0.5 and ratio.max() <= 1.5
     assert ratio.min() < 0.6 and ratio.max() > 1.4  # covers the range
     assert len(np.unique(ratio.round(5))) > 0.9 * ratio.size  # independent draws per joint
-    assert np.all(np.abs(qd[r, :6]) <= 0.5) and np.all(qd[r, 6:] == 0.0)
-    # the draws cover their ranges: offsets in +-1 m, yaw in +-pi, base velocities in +-0.5
+    # linear base velocity (first three) in +-0.5 m/s, angular (next three) in +-0.1 rad/s, joints at rest
+    assert np.all(np.abs(qd[r, :3]) <= 0.5) and np.all(np.abs(qd[r, 3:6]) <= 0.1) and np.all(qd[r, 6:] == 0.0)
+    # the draws cover their ranges: offsets in +-1 m, yaw in +-pi, base velocities in their bounds
     offset = q[r, :2] - origin[r, :2]
     assert offset.min() < -0.7 and offset.max() > 0.7
     yaw = 2.0 * np.arctan2(q[r, 5], q[r, 6])
     yaw = (yaw + np.pi) % (2 * np.pi) - np.pi
     assert yaw.min() < -2.0 and yaw.max() > 2.0
-    assert qd[r, :6].min() < -0.35 and qd[r, :6].max() > 0.35
+    assert qd[r, :3].min() < -0.35 and qd[r, :3].max() > 0.35
+    assert qd[r, 3:6].min() < -0.07 and qd[r, 3:6].max() > 0.07
 
 
 def test_reset_draws_are_reproducible():
@@ -177,3 +179,26 @@ def test_shift_zero_only_zeroes_the_reset_worlds():
     np.testing.assert_array_equal(prev2.numpy()[[0, 2]], 3.0)
     np.testing.assert_array_equal(prev.numpy()[1], 0.0)
     np.testing.assert_array_equal(prev2.numpy()[1], 0.0)
+
+
+def test_done_mask_marks_the_done_worlds_and_leaves_the_global_one():
+    done = np.array([0, 3, 1, 0, -1], np.int32)  # any non-zero reason counts as done
+    mask = wp.array(np.array([True, False, False, True, False, True]), dtype=wp.bool)
+    wp.launch(reset_k.done_mask_kernel, dim=done.size, inputs=[wp.array(done, dtype=wp.int32)], outputs=[mask],
+              device="cpu")
+    np.testing.assert_array_equal(mask.numpy(), [False, True, True, False, True, True])  # last: not written
+
+
+def test_diverged_worlds_lose_their_reward_terms_and_sums_and_no_other_world_does():
+    rng = np.random.default_rng(3)
+    reward0 = rng.normal(size=4).astype(np.float32)
+    terms0, sums0 = rng.normal(size=(4, 5)).astype(np.float32), rng.normal(size=(4, 5)).astype(np.float32)
+    terms0[2] = 1e30  # finite but exploded
+    diverged = np.array([0, 1, 1, 0], np.int32)
+    reward, terms, sums = wp.array(reward0), wp.array(terms0), wp.array(sums0)
+    wp.launch(reset_k.drop_diverged_rewards_kernel, dim=4, inputs=[wp.array(diverged, dtype=wp.int32)],
+              outputs=[reward, terms, sums], device="cpu")
+    keep = diverged == 0
+    np.testing.assert_array_equal(reward.numpy(), np.where(keep, reward0, 0.0))
+    np.testing.assert_array_equal(terms.numpy(), np.where(keep[:, None], terms0, 0.0))
+    np.testing.assert_array_equal(sums.numpy(), np.where(keep[:, None], sums0, 0.0))
