@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 import warp as wp
 
 from slr_warp.kernels import commands as cmd_k
@@ -11,14 +12,14 @@ N = 256
 
 
 def launch(quat, step, commands, heading, heading_mode=0, counter=0, seed=5, min_norm=0.0, mask=None, only=0,
-           interval=500):
+           interval=500, heading_range=(-math.pi, math.pi)):
     mask = np.ones(len(step), np.int32) if mask is None else mask
     wp.launch(
         cmd_k.command_kernel, dim=len(step),
         inputs=[
             wp.array(quat, dtype=wp.quat), wp.array(step, dtype=wp.int32), interval,
             wp.array([wp.vec2(-1.0, 1.0), wp.vec2(-0.5, 0.25)], dtype=wp.vec2), wp.vec2(-2.0, 2.0),
-            wp.vec2(-math.pi, math.pi),
+            wp.vec2(*heading_range),
             heading_mode, 0.5, 1.0, min_norm, seed, wp.array([counter], dtype=int),
             wp.array(mask, dtype=wp.int32), only,
         ],
@@ -36,18 +37,21 @@ def identity(n):
 def test_resample_in_ranges_and_covering_them():
     commands = wp.zeros(N, dtype=wp.vec3, device="cpu")
     heading = wp.zeros(N, dtype=float, device="cpu")
-    cmd, head = launch(identity(N), np.zeros(N, np.int32), commands, heading)
+    # a heading range unlike the yaw-rate range (-2, 2), so that drawing one from the other shows
+    cmd, head = launch(identity(N), np.zeros(N, np.int32), commands, heading, heading_range=(0.5, 1.5))
     for k, (lo, hi) in enumerate([(-1, 1), (-0.5, 0.25), (-2, 2)]):
         assert cmd[:, k].min() >= lo and cmd[:, k].max() <= hi
         assert cmd[:, k].min() < lo + 0.1 * (hi - lo) and cmd[:, k].max() > hi - 0.1 * (hi - lo)
-    assert head.min() >= -math.pi and head.max() <= math.pi
+    assert head.min() >= 0.5 and head.max() <= 1.5
+    assert head.min() < 0.6 and head.max() > 1.4
 
 
 def test_only_due_envs_resample():
     commands = wp.array(np.full((4, 3), 9.0, np.float32), dtype=wp.vec3, device="cpu")
     heading = wp.zeros(4, dtype=float, device="cpu")
     cmd, _ = launch(identity(4), np.array([0, 1, 500, 499], np.int32), commands, heading)
-    assert np.all(cmd[0] != 9.0) and np.all(cmd[2] != 9.0)
+    for env in (0, 2):  # due at steps 0 and 500 (interval 500): a fresh draw in the ranges
+        assert -1.0 <= cmd[env, 0] <= 1.0 and -0.5 <= cmd[env, 1] <= 0.25 and -2.0 <= cmd[env, 2] <= 2.0
     np.testing.assert_array_equal(cmd[1], 9.0)
     np.testing.assert_array_equal(cmd[3], 9.0)
 
@@ -86,10 +90,14 @@ def test_heading_controller():
 def test_only_masked_envs_are_touched():
     commands = wp.array(np.full((4, 3), 9.0, np.float32), dtype=wp.vec3, device="cpu")
     heading = wp.zeros(4, dtype=float, device="cpu")
-    cmd, _ = launch(identity(4), np.zeros(4, np.int32), commands, heading, heading_mode=1,
-                    mask=np.array([0, 1, 0, 0], np.int32), only=1)
+    cmd, head = launch(identity(4), np.zeros(4, np.int32), commands, heading, heading_mode=1,
+                       mask=np.array([0, 1, 0, 0], np.int32), only=1)
     np.testing.assert_array_equal(cmd[[0, 2, 3]], 9.0)
-    assert np.all(cmd[1, :2] != 9.0)
+    # the masked env got a fresh draw in its ranges, and its yaw rate steers to its heading: the
+    # robot faces yaw 0, so the rate is clip(0.5 * heading, -1, 1)
+    assert -1.0 <= cmd[1, 0] <= 1.0 and -0.5 <= cmd[1, 1] <= 0.25
+    assert cmd[1, 2] == pytest.approx(np.clip(0.5 * head[1], -1.0, 1.0), abs=1e-6)
+    np.testing.assert_array_equal(head[[0, 2, 3]], 0.0)
 
 
 def curriculum(ranges, totals, count, counter, tally=(0.0, 0.0), interval=1000, index=1, length_s=20.0,

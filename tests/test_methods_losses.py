@@ -1,5 +1,6 @@
 """Losses of the latent methods by hand, Sinkhorn-Knopp, and full PPO updates with them."""
 
+import dataclasses
 import math
 
 import pytest
@@ -128,14 +129,25 @@ def test_swapped_prediction_by_hand():
 def test_him_loss_skips_episode_ends_and_regresses_velocity():
     ppo, spec = build_algorithm_and_spec(small_cfg("him"), O, A, H)
     block = ppo.policy.blocks["him"]
-    extras = {"base_lin_vel": torch.ones(3, 3), "privileged": torch.zeros(3, 10)}
+    velocity = torch.tensor([[1.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, 2.0, 0.0]])
+    extras = {"base_lin_vel": velocity, "privileged": torch.zeros(3, 10)}
     out = torch.zeros(3 + 16)
     out[3] = 1.0
     constant_output(block.encoder.net, out)  # v~ = 0, z = e_0 for every sample
-    loss, logs = ppo.extensions["him"].loss(batch_with(extras, dones=torch.tensor([0.0, 1.0, 0.0])), ppo.policy)
-    assert logs["velocity"].item() == pytest.approx(1.0)  # (0 - 1)^2 on average
+    batch = batch_with(extras, dones=torch.tensor([0.0, 1.0, 0.0]))
+    him = ppo.extensions["him"]
+    loss, logs = him.loss(batch, ppo.policy)
+    # v~ = 0: the mean of the squared targets over every sample and axis, (1 + 9 + 4) / 9
+    assert logs["velocity"].item() == pytest.approx(14.0 / 9.0)
     assert logs["valid_fraction"].item() == pytest.approx(2.0 / 3.0)
     assert math.isfinite(logs["swap"].item()) and logs["swap"].item() > 0.0
+    # the swapped prediction skips sample 1, whose episode ended: its next state changes nothing,
+    # a kept sample's next state does
+    for sample, counts in ((1, False), (0, True)):
+        moved = batch.next_history.clone()
+        moved[sample] += 3.0
+        _, moved_logs = him.loss(dataclasses.replace(batch, next_history=moved), ppo.policy)
+        assert (moved_logs["swap"].item() != pytest.approx(logs["swap"].item(), rel=1e-6)) == counts, sample
     v, z = block.estimate(torch.randn(5, H, O))
     torch.testing.assert_close(z.norm(dim=-1), torch.ones(5))
 
