@@ -119,18 +119,30 @@ def test_observation_noise_is_bounded_and_varies():
     assert np.all(np.abs(diff[:, amp > 0]) > 0)
     assert np.all(diff[:, amp == 0] == 0)
     assert not np.allclose(noisy_a, noisy_b)
-    # uniform in [-a, a]: mean ~ 0, spread ~ a / sqrt(3) over the ang-vel dims of all envs
-    assert np.abs(diff[:, amp > 0] / amp[amp > 0]).max() > 0.5
+    # the amplitudes of the released code, in scaled units (ang vel, gravity, commands, joint pos,
+    # joint vel, last actions), written out here rather than read from the config
+    paper = np.concatenate([np.full(3, 0.2), np.full(3, 0.05), np.zeros(3), np.full(12, 0.01), np.full(12, 0.075),
+                            np.zeros(12)])
+    np.testing.assert_allclose(amp, paper, rtol=1e-6)
+    # uniform in [-a, a] per dimension: over 100 steps x 4 envs, mean ~ 0 and std ~ a / sqrt(3)
+    draws = np.stack([run_observation(joint_q, joint_qd, commands, last, default, add_noise=True, counter=c)[0] - clean
+                      for c in range(100)]).reshape(-1, D)
+    noisy = paper > 0
+    scaled = draws[:, noisy] / paper[noisy]
+    assert np.all(np.abs(scaled) <= 1.0 + 1e-4)
+    assert np.all(np.abs(scaled.mean(axis=0)) < 0.15)  # 400 draws: the mean's std is 0.029
+    np.testing.assert_allclose(scaled.std(axis=0), 1.0 / np.sqrt(3.0), rtol=0.15)
 
 
 def test_observation_only_masked_leaves_others():
     rng = np.random.default_rng(3)
     joint_q, joint_qd = random_state(rng)
     mask = np.array([1, 0, 1, 0], np.int32)
-    obs, *_ = run_observation(joint_q, joint_qd, np.zeros((N, 3), np.float32), np.zeros((N, 12), np.float32),
-                              np.zeros(12, np.float32), add_noise=False, mask=mask, only=1)
+    inputs = (joint_q, joint_qd, np.zeros((N, 3), np.float32), np.zeros((N, 12), np.float32), np.zeros(12, np.float32))
+    obs, *_ = run_observation(*inputs, add_noise=False, mask=mask, only=1)
+    full, *_ = run_observation(*inputs, add_noise=False)  # every env, checked by the layout test above
     assert np.all(obs[mask == 0] == -7.0)
-    assert np.all(obs[mask == 1] != -7.0)
+    np.testing.assert_array_equal(obs[mask == 1], full[mask == 1])
 
 
 def push(history, obs, fill, only_fill=0):
