@@ -54,15 +54,20 @@ def test_model_samples_in_range_and_reach_the_solver(env):
     assert len(np.unique(links.round(6))) > 0.9 * links.size  # independent per link and env
     inertia = env.model.body_inertia.numpy().reshape(N, lay.body_stride, 3, 3)
     nominal_inertia = env.randomizer.nominal_inertia.numpy()
-    np.testing.assert_allclose(inertia[:, 1], nominal_inertia[1] * (mass[:, 1] / nominal[1])[:, None, None], rtol=1e-5)
+    # every body's inertia scales with its drawn mass (the trunk's with its payload too)
+    np.testing.assert_allclose(inertia, nominal_inertia[None] * (mass / nominal)[:, :, None, None], rtol=1e-5,
+                               atol=1e-9)
     # the inverses Newton integrates with follow the drawn mass and inertia of every body
     inv_mass = env.model.body_inv_mass.numpy().reshape(N, lay.body_stride)
     np.testing.assert_allclose(inv_mass, 1.0 / mass, rtol=1e-5)
     inv_inertia = env.model.body_inv_inertia.numpy().reshape(N, lay.body_stride, 3, 3)
     np.testing.assert_allclose(inv_inertia, np.linalg.inv(inertia.astype(np.float64)), rtol=1e-4, atol=1e-6)
     com_model = env.model.body_com.numpy().reshape(N, lay.body_stride, 3)
-    np.testing.assert_allclose(com_model[:, lay.base_body], env.randomizer.nominal_com.numpy()[lay.base_body] + com,
-                               atol=1e-6)
+    nominal_com = env.randomizer.nominal_com.numpy()
+    np.testing.assert_allclose(com_model[:, lay.base_body], nominal_com[lay.base_body] + com, atol=1e-6)
+    # only the trunk's centre of mass moves
+    np.testing.assert_array_equal(np.delete(com_model, lay.base_body, axis=1),
+                                  np.broadcast_to(np.delete(nominal_com, lay.base_body, axis=0), (N, lay.body_stride - 1, 3)))
 
     # every robot shape of env i has the robot-ground mean of friction_i and the ground's 1.0
     # (hand-worked: a drawn 0.2 gives 0.6, 2.75 gives 1.875); the ground is frictionless so that
@@ -190,6 +195,29 @@ def perturb(step, push=1, force=1, counter=0, interval=5, n=64, substeps=2, forc
                       wp.vec2(-30.0, 30.0), substeps, 3, wp.array([counter], dtype=int)],
               outputs=[joint_qd, external, left])
     return joint_qd.numpy().reshape(n, 18), external.numpy(), left.numpy()
+
+
+def test_a_payload_lighter_than_the_trunk_leaves_a_tenth_of_its_mass():
+    # two bodies: a 10 kg trunk and a 1 kg link; trunk factor 1, payload -20 kg -> clamped at 1 kg
+    n, stride = 3, 2
+    inertia0 = np.stack([np.diag([0.4, 0.8, 1.0]), np.diag([0.01, 0.02, 0.03])]).astype(np.float32)
+    out = dict(mass=wp.zeros(n * stride), inv_mass=wp.zeros(n * stride), com=wp.zeros(n * stride, dtype=wp.vec3),
+               inertia=wp.zeros(n * stride, dtype=wp.mat33), inv_inertia=wp.zeros(n * stride, dtype=wp.mat33),
+               mu=wp.zeros(n), friction=wp.zeros(n), restitution=wp.zeros(n), payload=wp.zeros(n),
+               offset=wp.zeros(n, dtype=wp.vec3))
+    wp.launch(dr_k.randomize_model_kernel, dim=n, inputs=[
+        wp.array([10.0, 1.0], dtype=float), wp.array(np.zeros((2, 3), np.float32), dtype=wp.vec3),
+        wp.array(inertia0, dtype=wp.mat33), wp.array([0.8], dtype=float), stride, 1, 0, wp.vec4i(1, 0, 0, 1),
+        wp.vec2(1.0, 1.0), wp.vec2(1.0, 1.0), wp.vec2(0.0, 0.0), wp.vec2(-20.0, -20.0),
+        0, wp.vec2(1.0, 1.0), 1.0, 0, wp.vec2(0.0, 0.0), 7, 0,
+    ], outputs=list(out.values()), device="cpu")
+    mass = out["mass"].numpy().reshape(n, stride)
+    np.testing.assert_allclose(mass, [[1.0, 1.0]] * n)  # max(1 * 10 - 20, 0.1 * 10); the link keeps 1 kg
+    inertia = out["inertia"].numpy().reshape(n, stride, 3, 3)
+    np.testing.assert_allclose(inertia[:, 0], np.broadcast_to(inertia0[0] * 0.1, (n, 3, 3)), rtol=1e-6)
+    np.testing.assert_allclose(out["inv_mass"].numpy(), 1.0)
+    np.testing.assert_allclose(out["payload"].numpy(), -20.0)
+    np.testing.assert_allclose(out["mu"].numpy(), 0.8)  # friction off: the nominal coefficient
 
 
 def test_pushes_and_forces_only_on_their_interval():
