@@ -265,3 +265,41 @@ def test_minibatch_step_normalises_advantages(mode):
                 "minibatch": (adv - 3.0) / math.sqrt(7.0),  # this batch's: mean 3, unbiased var 7
                 "none": adv}[mode]
     torch.testing.assert_close(seen[0], expected, atol=1e-6, rtol=0)
+
+
+def test_one_minibatch_step_descends_the_loss_it_was_given():
+    # Adam's first step moves every parameter by -lr * g / (|g| + eps): against the sign of the
+    # gradient autograd gives for the PPO loss (checked by hand above), and the loss goes down
+    import dataclasses
+
+    torch.manual_seed(0)
+    cfg = _cfg("ppo")
+    cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, schedule="fixed", learning_rate=1e-5,
+                                                          num_mini_batches=1, num_learning_epochs=1))
+    ppo = build_algorithm(cfg, OBS, ACT, HIST)
+    storage = build_storage(cfg, ENVS, OBS, ACT, HIST)
+    _fill(ppo, storage)
+    batch = storage.gather(torch.arange(ENVS * STEPS))
+    adv_mean, adv_std = ppo.advantage_statistics(storage)
+    normalised = dataclasses.replace(batch, advantages=(batch.advantages - adv_mean) / (adv_std + 1e-8))
+
+    def loss():
+        return ppo._ppo_loss(normalised)[0]
+
+    params = [p for p in ppo.policy.parameters() if p.requires_grad]
+    grads = torch.autograd.grad(loss(), params, allow_unused=True)
+    before = [p.detach().clone() for p in params]
+    with torch.no_grad():
+        start = loss().item()
+    ppo.minibatch_step(batch, adv_mean, adv_std)
+    with torch.no_grad():
+        assert loss().item() < start
+    moved = 0
+    for p, p0, g in zip(params, before, grads):
+        if g is None:
+            continue
+        big = g.abs() > 1e-4  # where eps (1e-8) is negligible next to |g|
+        # float32 parameters near 1 resolve a 1e-5 step to ~1%
+        torch.testing.assert_close((p - p0)[big], -1e-5 * torch.sign(g[big]), rtol=2e-2, atol=0.0)
+        moved += int(big.sum())
+    assert moved > 100
