@@ -130,5 +130,15 @@ def test_him_critic_with_height_scan(tmp_path):
     cfg.algorithm.privileged.critic_height_scan = True
     runner = make_runner(cfg, tmp_path / "scan")
     assert runner.storage.extras["height_scan"].shape[-1] == 187
+    # on a plane at z = 0 every scan point reads ground minus base height: -base_z, the same for
+    # all 187 points; the first stored row is the scan of the state the policy first acted in
+    base_z = runner.env.base_pos_t[:, 2].clone()
+    runner.collect()
+    stored = runner.storage.extras["height_scan"]
+    torch.testing.assert_close(stored[0], (-base_z)[:, None].expand(-1, 187), atol=1e-5, rtol=0.0)
+    torch.testing.assert_close(stored, stored[..., :1].expand_as(stored), atol=1e-5, rtol=0.0)
+    assert stored.max() < -0.05 and stored.min() > -0.6  # a Go2 base, standing or falling, above the floor
+    assert not torch.equal(stored[0], stored[-1])  # read anew every step
+    runner.storage.clear()
     history = runner.learn(1)
     assert math.isfinite(history[0]["loss/value"])
