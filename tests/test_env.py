@@ -280,3 +280,16 @@ def test_released_control_filters_and_scales_the_joint_targets():
     prev = torch.where(reset[:, None], torch.zeros_like(a1), a1)  # a_(t-1) = 0 after a reset
     torch.testing.assert_close(wp.to_torch(env.joint_targets), default + scale * (0.8 * a2 + 0.2 * prev))
     assert env.kp.numpy().min() == env.kp.numpy().max() == 40.0  # evaluation copy: no randomisation
+
+
+@pytest.mark.parametrize("graph", [True, False])
+def test_the_noise_counter_advances_once_per_step_and_per_reset(graph):
+    # every draw (noise, commands, pushes) is keyed by this counter: a step that did not advance it
+    # would repeat the last step's noise
+    env = make_env(graph=graph)
+    start = int(env.step_counter.numpy()[0])
+    env.reset()
+    assert int(env.step_counter.numpy()[0]) == start + 1
+    for k in range(1, 4):
+        env.step(torch.zeros(N, 12))
+        assert int(env.step_counter.numpy()[0]) == start + 1 + k
