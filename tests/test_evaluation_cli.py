@@ -219,7 +219,10 @@ def test_input_is_checked_before_anything_runs_and_leaves_no_folder(checkpoints,
         (["play", good, "--terrain", "moon", *usd], "unknown terrain 'moon'"),
         (["sim2sim", good, "--command", "nan,0,0", *d], "expected three finite numbers VX,VY,YAW"),
         (["sim2sim", good, "--metadata", str(tmp_path / "none.json"), *d], "--metadata '"),
-        (["curves", str(tmp_path / "no_run"), "--out", str(out / "c.png")], "run folder '"),
+        (["curves", str(tmp_path / "no_run"), "--out", str(out / "c.png")], "run folder #1 '"),
+        (["curves", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out / "c.png")],
+         f"run folder #1 '{tmp_path / 'a'}' does not exist"),  # every run is checked, not only the last
+        (["curves", f"mine={tmp_path / 'c'}", "--out", str(out / "c.png")], "run folder #1 (mine) '"),
     ]
     for argv, message in cases:
         assert main(argv) == 2, argv

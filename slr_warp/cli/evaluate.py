@@ -286,9 +286,9 @@ def _curves_problems(args: argparse.Namespace) -> list[str]:
     from slr_warp.evaluation.curves import parse_run_argument
 
     runs = {}
-    for text in args.runs:
+    for i, text in enumerate(args.runs):
         label, path = parse_run_argument(text)
-        runs[f"run folder ({label})" if label else "run folder"] = path
+        runs[f"run folder #{i + 1}" + (f" ({label})" if label else "")] = path  # one entry per argument
     problems = input_problems(runs, want="folder")
     if Path(args.out).suffix.lower() != ".png":
         problems.append(f"--out {args.out!r}: the plot is a PNG, give a path ending in .png")
