@@ -12,9 +12,8 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
-from slr_warp.cli.checks import number_problems, output_problems
+from slr_warp.cli.checks import number_problems, output_file_problems
 from slr_warp.robots import go2
 from slr_warp.runners.config import ALGORITHMS
 
@@ -42,9 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--steps": (args.steps, ">=1"),
                                 "--iterations": (args.iterations, ">=1")})
-    if args.json and Path(args.json).is_dir():
-        problems.append(f"--json {args.json}: is a folder; give a file name, e.g. {Path(args.json) / 'bench.json'}")
-    problems += output_problems({"--json": Path(args.json).resolve().parent if args.json else None})
+    problems += output_file_problems({"--json": args.json})
     try:
         args.non_colliding = list(go2.leg_geoms(args.non_colliding))  # groups as geom names
     except ValueError as exc:

@@ -24,9 +24,8 @@ import contextlib
 import json
 import sys
 from collections.abc import Callable
-from pathlib import Path
 
-from slr_warp.cli.checks import number_problems, output_problems
+from slr_warp.cli.checks import number_problems, output_file_problems
 from slr_warp.runners.config import ALGORITHMS, train_config
 from slr_warp.terrains.config import spec_problem
 
@@ -103,11 +102,9 @@ def main(argv: list[str] | None = None) -> int:
     problems = number_problems({"--num-envs": (args.num_envs, ">=1")})
     if args.device == "cpu":
         problems.append(NEEDS_CUDA)
-    if spec_problem(args.terrain):
-        problems.append(spec_problem(args.terrain))
-    if args.json and Path(args.json).is_dir():
-        problems.append(f"--json {args.json}: is a folder; give a file name, e.g. {Path(args.json) / 'probe.json'}")
-    problems += output_problems({"--json": Path(args.json).resolve().parent if args.json else None})
+    if terrain_problem := spec_problem(args.terrain):
+        problems.append(terrain_problem)
+    problems += output_file_problems({"--json": args.json})
     if problems:
         p.error("; ".join(problems))
     # torch, Warp and the simulator load only once the command line is known to be good

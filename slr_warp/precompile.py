@@ -135,10 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         if importlib.util.find_spec(prefix.split(".")[0]) is None:
             problems.append(f"--only {prefix}: no package {prefix.split('.')[0]!r} is installed, so no Warp module "
                             "name starts with it (prefixes such as slr_warp.kernels, mujoco_warp, newton)")
-    if args.cache_dir and Path(args.cache_dir).exists() and not Path(args.cache_dir).is_dir():
-        problems.append(f"--cache-dir {args.cache_dir}: is a file, not a folder")
-    elif args.cache_dir:
-        problems += output_problems({"--cache-dir": args.cache_dir})
+    problems += output_problems({"--cache-dir": args.cache_dir})
     if problems:
         p.error("; ".join(problems))
     try:

@@ -17,7 +17,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from slr_warp.cli.checks import output_problems
+from slr_warp.cli.checks import output_file_problems
 
 from .config import GRID_TYPES, PRESETS, preset, validate_config
 from .mesh import MESH_SUFFIXES, PREVIEW_SUFFIXES
@@ -114,10 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = config_from_args(parser, args)
     outputs = {flag: Path(path) for flag, path in (("output", args.output), ("--mesh", args.mesh),
                                                    ("--preview", args.preview)) if path}
-    for flag, path in outputs.items():
-        if path.is_dir():
-            parser.error(f"{flag} {str(path)!r} is a folder: give a file name inside it")
-    problems = output_problems({flag: path.resolve().parent for flag, path in outputs.items()}, keep=False)
+    problems = output_file_problems(outputs, keep=False)
     if problems:
         parser.error(problems[0])
     for path in outputs.values():

@@ -163,7 +163,7 @@ def test_bench_and_probe_refuse_a_folder_for_their_json(tmp_path, capsys):
         with pytest.raises(SystemExit) as exit_info:
             module.main(["--device", "cuda", "--json", str(tmp_path)])
         assert exit_info.value.code == 2
-        assert f"--json {tmp_path}: is a folder; give a file name" in capsys.readouterr().err
+        assert f"--json '{tmp_path}' is a folder: give a file name inside it" in capsys.readouterr().err
 
 
 def test_terrain_cli_seed_range_and_no_abbreviations(tmp_path, capsys):

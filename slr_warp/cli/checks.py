@@ -68,6 +68,21 @@ def output_problems(folders: dict[str, str | Path | None], keep: bool = True) ->
     return problems
 
 
+def output_file_problems(files: dict[str, str | Path | None], keep: bool = True) -> list[str]:
+    """``{flag: output file}`` -> a message for each file that cannot be written: a folder stands
+    where it goes, or its folder cannot be written (:func:`output_problems`). None is skipped."""
+    problems = []
+    for flag, path in files.items():
+        if path is None:
+            continue
+        path = Path(path)
+        if path.is_dir():
+            problems.append(f"{flag} '{path}' is a folder: give a file name inside it")
+        else:
+            problems += output_problems({flag: path.resolve().parent}, keep)
+    return problems
+
+
 def input_problems(paths: dict[str, str | Path | None], want: str = "file") -> list[str]:
     """``{what: path}`` -> a message for each path that is missing or not a ``want``: "file",
     "folder" or "torch file" (a file ``torch.save`` or TorchScript wrote: a zip archive; read

@@ -153,8 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     problems += _repeat_problems(args)
     from slr_warp.terrains.config import spec_problem
 
-    if spec_problem(args.terrain):
-        problems.append(spec_problem(args.terrain))
+    if terrain_problem := spec_problem(args.terrain):
+        problems.append(terrain_problem)
     held = sorted(Path(args.out).glob("*_s*/model_*.pt")) if Path(args.out).is_dir() else []
     if held:
         problems.append(f"--out {args.out} already holds runs ({held[0].relative_to(args.out)}, ...): their "

@@ -255,9 +255,7 @@ def _inputs(paths: str | list[str], what: str) -> dict[str, str]:
 
 
 def _velocity_problems(args: argparse.Namespace) -> list[str]:
-    from slr_warp.cli.checks import input_problems
-
-    problems = input_problems(_inputs(args.checkpoint, "checkpoint"), want="torch file")
+    problems = _checkpoint_problems(args)
     if args.settle >= args.hold:  # both already known to be finite
         problems.append(f"--settle ({args.settle}) must be shorter than --hold ({args.hold})")
     return problems
@@ -303,8 +301,8 @@ def _play_problems(args: argparse.Namespace) -> list[str]:
     problems = input_problems({"policy file": args.policy}, want="torch file")
     if args.out and not args.out.endswith((".usda", ".usdc", ".usd")):
         problems.append(f"--out {args.out!r}: the recording is a USD file, give a path ending in .usda, .usdc or .usd")
-    if args.terrain != "tests" and spec_problem(args.terrain):
-        problems.append(f"{spec_problem(args.terrain)} (or tests: the terrain-test tracks)")
+    if args.terrain != "tests" and (terrain_problem := spec_problem(args.terrain)):
+        problems.append(f"{terrain_problem} (or tests: the terrain-test tracks)")
     for text in args.command or ():
         try:
             parse_segment(text)
