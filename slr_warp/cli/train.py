@@ -113,9 +113,11 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     from slr_warp.runners import checkpoint as ckpt
 
+    resumed = None
     if args.resume:  # a missing, foreign or mismatched checkpoint is refused before anything is built
         try:
-            ckpt.check_compatible(ckpt.read(Path(args.resume)), cfg)
+            resumed = ckpt.read(Path(args.resume))
+            ckpt.check_compatible(resumed, cfg)
         except ckpt.CheckpointError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
@@ -140,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     runner = OnPolicyRunner(env, cfg, log_dir, distributed=distributed)
     if args.resume:
         try:
-            runner.load(args.resume)
+            runner.load(args.resume, resumed)
         except ckpt.CheckpointError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2

@@ -192,9 +192,14 @@ class OnPolicyRunner:
             payload["rng"]["cuda"] = torch.cuda.get_rng_state(self.device)
         ckpt.write_atomic(Path(path), payload)
 
-    def load(self, path: str | Path) -> None:
-        """Resume from a checkpoint written by :meth:`save` for the same configuration."""
-        state = ckpt.read(Path(path), map_location=self.device)
+    def load(self, path: str | Path, state: dict | None = None) -> None:
+        """Resume from a checkpoint written by :meth:`save` for the same configuration.
+
+        ``state``: the checkpoint at ``path`` already read (:func:`checkpoint.read`, on any
+        device), so that it is not read twice; its tensors are copied to this run's devices.
+        """
+        if state is None:
+            state = ckpt.read(Path(path), map_location=self.device)
         ckpt.check_compatible(state, self.cfg)
         try:
             self.alg.load_state_dict(state["algorithm"])
