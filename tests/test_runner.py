@@ -294,6 +294,7 @@ def test_sigterm_to_a_background_run_writes_a_checkpoint(tmp_path):
     stopped = re.search(r"interrupted at iteration (\d+): writing a checkpoint", out)
     assert stopped, out
     assert (run / f"model_{stopped.group(1)}.pt").exists() and int(stopped.group(1)) >= 2
+    assert "load on device" not in out and "initialized:" not in out, "Warp's messages are kept for --verbose"
 
 
 def test_capture_update_flag_trains_like_the_plain_update_on_cpu(tmp_path):

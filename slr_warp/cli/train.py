@@ -45,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="CUDA: replay the rollout's policy inference as a CUDA graph (experimental)")
     p.add_argument("--capture-update", action="store_true",
                    help="CUDA, one process: replay each PPO minibatch step as a CUDA graph (experimental)")
+    p.add_argument("--verbose", action="store_true", help="keep Warp's start-up and kernel-loading messages")
     p.add_argument("--headless", action="store_true", default=True, help="accepted for familiarity; always headless")
     return p
 
@@ -95,6 +96,12 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
+    if not args.verbose:  # before Warp starts: its banner and one line per kernel module loaded
+        import logging
+
+        import warp as wp
+
+        wp.config.log_level = logging.WARNING
     from slr_warp.envs.device import DeviceError, resolve_device
 
     try:
