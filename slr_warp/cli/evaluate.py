@@ -361,11 +361,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {problem}", file=sys.stderr)
         return 2
     if not args.verbose and args.subcommand != "curves":  # curves reads logs only
-        import logging
+        from slr_warp.envs.device import hide_warp_messages
 
-        import warp as wp
-
-        wp.config.log_level = logging.WARNING
+        hide_warp_messages()
     errors = _input_errors()
     try:
         if hasattr(args, "device"):

@@ -96,13 +96,10 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
-    if not args.verbose:  # before Warp starts: its banner and one line per kernel module loaded
-        import logging
+    from slr_warp.envs.device import DeviceError, hide_warp_messages, resolve_device
 
-        import warp as wp
-
-        wp.config.log_level = logging.WARNING
-    from slr_warp.envs.device import DeviceError, resolve_device
+    if not args.verbose:
+        hide_warp_messages()
 
     try:
         device = resolve_device(args.device)

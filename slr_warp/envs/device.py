@@ -40,6 +40,16 @@ def resolve_device(name: str) -> str:
     raise DeviceError(f"unknown device '{name}': use 'cpu', 'cuda' or 'cuda:N'")
 
 
+def hide_warp_messages() -> None:
+    """Show only Warp's warnings and errors: no start-up banner, no line per kernel module loaded.
+
+    Call before Warp starts (its banner is printed then).
+    """
+    import logging
+
+    wp.config.log_level = logging.WARNING
+
+
 def share_stream_with_torch(device: str) -> None:
     """Make torch's current stream on ``device`` the same as Warp's stream.
 
