@@ -1,8 +1,8 @@
 """Shared test set-up: Warp on the CPU device, without its per-module load messages."""
 
-import logging
-
 import warp as wp
 
-wp.config.log_level = logging.WARNING
+from slr_warp.envs.device import hide_warp_messages
+
+hide_warp_messages()
 wp.init()
