@@ -17,6 +17,7 @@ SITE_MODEL = wp.constant(4)
 SITE_ACTUATION = wp.constant(5)
 SITE_PUSH = wp.constant(6)
 SITE_FORCE = wp.constant(7)
+SITE_EPISODE_START = wp.constant(8)
 
 # hash multipliers, typed uint32 so the generated code does not narrow them through int32
 _MUL_SEED = wp.constant(wp.uint32(2654435761))

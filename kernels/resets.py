@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .random_streams import SITE_RESET, stream_seed
+from .random_streams import SITE_EPISODE_START, SITE_RESET, stream_seed
 
 
 END_REASONS: tuple[str, ...] = ("time_out", "trunk_contact", "tilt", "diverged")
@@ -88,6 +88,24 @@ def termination_kernel(
         d = 1
     done[env] = d
     end_reason[env] = reason
+
+
+@wp.kernel
+def spread_episode_steps_kernel(
+    seed: int,
+    max_episode_steps: int,
+    # outputs
+    episode_step: wp.array[wp.int32],
+):
+    """Set every world's episode step to a uniform draw from [0, max_episode_steps); dim num_envs.
+
+    Used once at the start of training (legged_gym's ``init_at_random_ep_len``): worlds that all
+    start at step 0 would otherwise time out, resample their commands and change terrain level in
+    the same iterations, the whole batch at once.
+    """
+    env = wp.tid()
+    rng = wp.rand_init(stream_seed(seed, 0, SITE_EPISODE_START), env)
+    episode_step[env] = wp.int32(wp.randu(rng) % wp.uint32(max_episode_steps))
 
 
 @wp.kernel

@@ -293,3 +293,17 @@ def test_the_noise_counter_advances_once_per_step_and_per_reset(graph):
     for k in range(1, 4):
         env.step(torch.zeros(N, 12))
         assert int(env.step_counter.numpy()[0]) == start + 1 + k
+
+
+def test_spread_episode_steps_shortens_each_first_episode_by_its_draw():
+    env = make_env(num_envs=8, episode_length_s=0.4)  # 20 policy steps
+    env.reset()
+    env.spread_episode_steps()
+    start = env.episode_step_t.clone()
+    assert start.min() >= 0 and start.max() < 20 and len(set(start.tolist())) > 1
+    first_end = torch.full((8,), -1)
+    for i in range(20):
+        _, _, done, info = env.step(torch.zeros(8, 12))
+        assert not info["terminated"].any()  # standing still: only time-outs end episodes here
+        first_end[(first_end < 0) & done.bool()] = i + 1
+    torch.testing.assert_close(first_end, 20 - start.long())

@@ -202,3 +202,23 @@ def test_diverged_worlds_lose_their_reward_terms_and_sums_and_no_other_world_doe
     np.testing.assert_array_equal(reward.numpy(), np.where(keep, reward0, 0.0))
     np.testing.assert_array_equal(terms.numpy(), np.where(keep[:, None], terms0, 0.0))
     np.testing.assert_array_equal(sums.numpy(), np.where(keep[:, None], sums0, 0.0))
+
+
+def spread(n, seed, max_steps):
+    steps = wp.zeros(n, dtype=wp.int32, device="cpu")
+    wp.launch(reset_k.spread_episode_steps_kernel, dim=n, inputs=[seed, max_steps], outputs=[steps], device="cpu")
+    return steps.numpy()
+
+
+def test_spread_episode_steps_are_uniform_reproducible_and_per_world():
+    n, max_steps = 20000, 50
+    steps = spread(n, 7, max_steps)
+    assert steps.min() >= 0 and steps.max() < max_steps
+    counts = np.bincount(steps, minlength=max_steps)
+    expected = n / max_steps
+    chi2 = float(((counts - expected) ** 2 / expected).sum())
+    assert chi2 < 100.0  # 49 degrees of freedom: the 99.99th percentile is ~95
+    np.testing.assert_array_equal(spread(n, 7, max_steps), steps)
+    assert (spread(n, 8, max_steps) != steps).mean() > 0.9  # another seed, other draws
+    np.testing.assert_array_equal(spread(100, 7, max_steps), steps[:100])  # a world's draw ignores the count
+    assert not spread(64, 7, 1).any()  # one-step episodes: every world at step 0

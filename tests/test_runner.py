@@ -64,6 +64,19 @@ def test_training_writes_events_and_checkpoints_and_resumes_exactly(tmp_path, al
             assert again[0][key] == pytest.approx(value, rel=1e-4, abs=1e-6), key
 
 
+@pytest.mark.parametrize("spread", [True, False])
+def test_a_fresh_run_starts_the_envs_at_random_episode_steps(tmp_path, spread):
+    cfg = small_config("ppo")
+    cfg.runner.random_episode_start = spread
+    runner = make_runner(cfg, tmp_path / "run")
+    runner.learn(1)  # 8 steps of 1000-step episodes
+    steps = runner.env.episode_step_t
+    if spread:
+        assert steps.max() > 8 and len(set(steps.tolist())) > 1
+    else:
+        assert steps.max() <= 8
+
+
 def test_checkpoint_from_another_config_is_refused(tmp_path):
     cfg = small_config("slr")
     runner = make_runner(cfg, tmp_path / "a")

@@ -549,6 +549,18 @@ class Go2Env:
             self.done.zero_()
         return self.obs_t, self.history_t
 
+    def spread_episode_steps(self) -> None:
+        """Move every world to a uniformly random step of its episode, in [0, max_episode_steps).
+
+        For the start of training, so that time-outs, command resamples and terrain-level changes
+        come spread over the iterations instead of for the whole batch at once; each world's first
+        episode is shortened by its draw. The state is not otherwise touched. Not captured: call it
+        between steps. Seeded by the env's seed.
+        """
+        with wp.ScopedDevice(self.device):
+            wp.launch(reset_k.spread_episode_steps_kernel, dim=self.num_envs,
+                      inputs=[self.cfg.seed, self.max_episode_steps], outputs=[self.episode_step])
+
     def state_dict(self) -> dict[str, torch.Tensor]:
         """Copies of the env's full state, so that a resumed run continues the same trajectories."""
         return env_state.state_dict(self)

@@ -47,6 +47,9 @@ class RunnerConfig:
     capture_policy: bool = False
     # replay each PPO minibatch step as a CUDA graph (CUDA, one process; a failed capture raises)
     capture_update: bool = False
+    # a fresh run starts every env at a random step of its episode (legged_gym, Isaac Lab and the
+    # released SLR code train with init_at_random_ep_len=True), so time-outs come spread out
+    random_episode_start: bool = True
 
 
 @dataclass
