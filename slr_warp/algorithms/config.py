@@ -259,7 +259,11 @@ def released_slr() -> SLRConfig:
 
 
 def slr_paper() -> AlgorithmConfig:
-    """SLR exactly as the paper describes it."""
+    """SLR with the paper's networks, PPO settings and triplet loss (Eq. 5, alpha 1.0).
+
+    The paper does not say whether the negatives pass gradient; they are detached as in the
+    released code (``SLRConfig.detach_negative``).
+    """
     return AlgorithmConfig(method="slr", network=paper_network(), ppo=paper_ppo(), slr=paper_slr())
 
 

@@ -7,8 +7,9 @@ base linear velocity (3, body frame, m/s) and e_t (10: friction, restitution, 4 
 
     L = coef * mean_i mean_k w_ik (e~_ik - y_ik)^2 / mean w,
 
-where w_ik masks the e_t columns of samples whose e_t is stale (first step of an episode,
-see :mod:`.extras`); the velocity columns are always used.
+where w_ik masks the e_t columns of samples whose e_t is stale (an env that cannot refresh e_t
+right after a reset marks them, see :mod:`.extras`; Go2Env refreshes it, so its weights are all
+ones); the velocity columns are always used.
 """
 
 from __future__ import annotations
