@@ -189,14 +189,17 @@ def shift_actions_kernel(
 
 
 @wp.kernel
-def done_mask_kernel(
+def curriculum_mask_kernel(
     done: wp.array[wp.int32],
+    diverged: wp.array[wp.int32],
     # outputs
     world_mask: wp.array[wp.bool],
 ):
-    """Boolean copy of ``done`` (num_envs) into ``world_mask`` (num_envs + 1); dim num_envs."""
+    """Mark in ``world_mask`` (num_envs + 1) the worlds whose episode ended and whose state did not
+    diverge: the ones the terrain curriculum judges. A diverged world's position says nothing
+    about how far it walked (a blow-up can throw it metres), so it keeps its level. Dim num_envs."""
     env = wp.tid()
-    world_mask[env] = done[env] != 0
+    world_mask[env] = done[env] != 0 and diverged[env] == 0
 
 
 @wp.kernel

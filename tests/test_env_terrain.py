@@ -67,3 +67,29 @@ def test_bad_terrain_spec_is_a_clear_error(tmp_path):
     foreign.write_text("#usda 1.0\ndef Xform \"World\" {}\n")
     with pytest.raises(TerrainSpecError, match="foreign.usda"):
         terrain_env(str(foreign))
+
+
+
+def test_a_diverged_world_keeps_its_terrain_level_however_far_it_was_thrown():
+    import warp as wp
+
+    env = terrain_env("rough", num_envs=4)
+    env.reset()
+    levels = env.terrain.curriculum.levels.numpy().copy()
+    q = env.state_0.joint_q.numpy().reshape(4, -1)
+    qd = env.state_0.joint_qd.numpy().reshape(4, -1)
+    q[1:3, 0] += 6.0  # worlds 1 and 2 6 m from their spawn (half a cell is 4 m), 1 m up in the air
+    q[1:3, 2] += 1.0
+    qd[2, 0] = 1.0e4  # world 2 blows up
+    wp.copy(env.state_0.joint_q, wp.array(q.ravel(), dtype=float))
+    wp.copy(env.state_0.joint_qd, wp.array(qd.ravel(), dtype=float))
+    steps = env.episode_step.numpy()
+    steps[1:3] = env.max_episode_steps - 1  # both episodes end in the next step
+    wp.copy(env.episode_step, wp.array(steps, dtype=wp.int32))
+    _, _, done, info = env.step(torch.zeros(4, 12))
+    assert done[1] and done[2] and not done[0] and not done[3]
+    assert env.diverged_worlds() == 1 and env.episode_end_reasons()["diverged"][2]
+    after = env.terrain.curriculum.levels.numpy()
+    assert after[1] == levels[1] + 1  # walked farther than half a cell: up a level
+    assert after[2] == levels[2]  # diverged: no judgement
+    assert after[0] == levels[0] and after[3] == levels[3]

@@ -181,12 +181,13 @@ def test_shift_zero_only_zeroes_the_reset_worlds():
     np.testing.assert_array_equal(prev2.numpy()[1], 0.0)
 
 
-def test_done_mask_marks_the_done_worlds_and_leaves_the_global_one():
-    done = np.array([0, 3, 1, 0, -1], np.int32)  # any non-zero reason counts as done
-    mask = wp.array(np.array([True, False, False, True, False, True]), dtype=wp.bool)
-    wp.launch(reset_k.done_mask_kernel, dim=done.size, inputs=[wp.array(done, dtype=wp.int32)], outputs=[mask],
-              device="cpu")
-    np.testing.assert_array_equal(mask.numpy(), [False, True, True, False, True, True])  # last: not written
+def test_curriculum_mask_marks_the_done_worlds_but_not_the_diverged_and_leaves_the_global_one():
+    done = np.array([0, 3, 1, 0, -1, 1], np.int32)  # any non-zero reason counts as done
+    diverged = np.array([0, 0, 0, 1, 0, 1], np.int32)  # the last world ended because it diverged
+    mask = wp.array(np.array([True, False, False, True, False, True, True]), dtype=wp.bool)
+    wp.launch(reset_k.curriculum_mask_kernel, dim=done.size,
+              inputs=[wp.array(done, dtype=wp.int32), wp.array(diverged, dtype=wp.int32)], outputs=[mask], device="cpu")
+    np.testing.assert_array_equal(mask.numpy(), [False, True, True, False, True, False, True])  # last: not written
 
 
 def test_diverged_worlds_lose_their_reward_terms_and_sums_and_no_other_world_does():

@@ -359,11 +359,13 @@ class Go2Env:
         """Re-initialise the worlds flagged in ``done`` and clear their solver buffers.
 
         With ``shift_actions`` the action history of the other worlds moves on by one step; with
-        ``curriculum`` the terrain curriculum moves the finished worlds up or down a level first.
+        ``curriculum`` the terrain curriculum moves the finished worlds (not the diverged ones) up or down
+        a level first.
         """
         lay, init = self.layout, self.cfg.init_state
         if curriculum and self.terrain is not None:
-            wp.launch(reset_k.done_mask_kernel, dim=self.num_envs, inputs=[self.done], outputs=[self.world_mask])
+            wp.launch(reset_k.curriculum_mask_kernel, dim=self.num_envs, inputs=[self.done, self.diverged],
+                      outputs=[self.world_mask])
             self.terrain.update_curriculum(self.world_mask[: self.num_envs], self.state_0.body_q, self.commands_2d)
         wp.launch(
             reset_k.shift_actions_kernel,
