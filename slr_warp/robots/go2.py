@@ -129,7 +129,9 @@ does not clamp ``control.joint_f``, so the PD kernel must clip with these."""
 
 VELOCITY_LIMIT = _frozen([30.1, 30.1, 15.7] * 4)
 """Joint speed limits (rad/s): 30.1 hip/thigh, 15.7 calf (current URDF; older calf
-20.07). Not in the MJCF (MuJoCo has no joint velocity limit): use for penalties/clipping."""
+20.07). For reference only: MuJoCo has no joint velocity limit, so it is not in the MJCF, and
+neither the PD kernel nor the paper's rewards use it, so a joint can exceed it in simulation
+(the torque limits bound how fast)."""
 
 ARMATURE = _frozen([0.01] * 12)
 """Joint armature (kg m^2), as in the MJCF (Menagerie value)."""
