@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+import warp as wp
 
 from slr_warp.envs.factory import TerrainSpecError, make_env
 from slr_warp.runners.config import train_config
@@ -69,10 +70,7 @@ def test_bad_terrain_spec_is_a_clear_error(tmp_path):
         terrain_env(str(foreign))
 
 
-
 def test_a_diverged_world_keeps_its_terrain_level_however_far_it_was_thrown():
-    import warp as wp
-
     env = terrain_env("rough", num_envs=4)
     env.reset()
     levels = env.terrain.curriculum.levels.numpy().copy()
@@ -86,7 +84,7 @@ def test_a_diverged_world_keeps_its_terrain_level_however_far_it_was_thrown():
     steps = env.episode_step.numpy()
     steps[1:3] = env.max_episode_steps - 1  # both episodes end in the next step
     wp.copy(env.episode_step, wp.array(steps, dtype=wp.int32))
-    _, _, done, info = env.step(torch.zeros(4, 12))
+    _, _, done, _ = env.step(torch.zeros(4, 12))
     assert done[1] and done[2] and not done[0] and not done[3]
     assert env.diverged_worlds() == 1 and env.episode_end_reasons()["diverged"][2]
     after = env.terrain.curriculum.levels.numpy()
