@@ -14,6 +14,7 @@ import sys
 import time
 
 from slr_warp.cli.checks import number_problems, output_file_problems
+from slr_warp.envs.config import FOOT_CONTACTS
 from slr_warp.robots import go2
 from slr_warp.runners.config import ALGORITHMS
 
@@ -38,6 +39,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--non-colliding", nargs="+", default=[], metavar="GEOM",
                    help="leg geoms that collide with nothing in every timing: hips, thighs, calves or geom "
                    "names of assets/go2/go2.xml (default: every geom collides)")
+    p.add_argument("--foot-contact", choices=FOOT_CONTACTS, default="prism",
+                   help="how the feet collide with a heightfield (env.solver.foot_contact): MuJoCo-Warp's prisms "
+                   "or one surface contact per foot")
     args = p.parse_args(argv)
     problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--steps": (args.steps, ">=1"),
                                 "--iterations": (args.iterations, ">=1")})
@@ -72,7 +76,8 @@ def main(argv: list[str] | None = None) -> int:
         # fails, torch's CUDA generator can stay unusable for the rest of the process
         last = (terrain, n) == sizes[-1]
         r = bench_one(n, device, args.steps, args.iterations, terrain, args.algo, args.profile,
-                      captured=args.captured if last else "none", non_colliding=args.non_colliding)
+                      captured=args.captured if last else "none", non_colliding=args.non_colliding,
+                      foot_contact=args.foot_contact)
         results["runs"].append(r)
         print(json.dumps(r), flush=True)
         _write_json(args.json, results)  # after every size, so that a run cut short keeps what it measured
@@ -109,11 +114,13 @@ def _main_sweep(args, caps: list[tuple[int, ...]], device: str, results: dict) -
     for terrain in args.terrain:
         for n in args.num_envs:
             results["solver_sweep"] += solver_sweep(n, device, args.steps, terrain, caps, args.algo,
-                                                    args.non_colliding)
+                                                    args.non_colliding, args.foot_contact)
             _write_json(args.json, results)
     print(f"Device: {results['device']} ({results['date']})\n")
     if args.non_colliding:
         print(f"Not colliding: {', '.join(args.non_colliding)}\n")
+    if args.foot_contact != "prism":
+        print(f"Foot contact: {args.foot_contact}\n")
     print("| terrain | envs | iterations | ls_iterations | ccd_iterations | physics env-steps/s "
           "| solver iterations mean / max | worlds at cap | contacts per world |")
     print("|" + "---|" * 9)
@@ -131,6 +138,9 @@ def format_table(results: dict) -> str:
     excluded = sorted({g for r in results["runs"] for g in r.get("non_colliding", [])})
     if excluded:
         lines += [f"Not colliding: {', '.join(excluded)}", ""]
+    feet = sorted({r.get("foot_contact", "prism") for r in results["runs"]} - {"prism"})
+    if feet:
+        lines += [f"Foot contact: {', '.join(feet)}", ""]
     lines += [head, "|" + "---|" * 13]
     for r in results["runs"]:
         captured = r.get("rollout_steps_per_s_captured_policy")

@@ -71,7 +71,8 @@ def supported_archs() -> list[int]:
 
 def warm_up(terrains: list[str], num_envs: int, algo: str, steps: int = 4) -> None:
     """Load every module a training run uses: build the env and trainer on the CPU, step the env
-    (as ``env.step`` does in training), and run one collection and one update per terrain."""
+    (as ``env.step`` does in training), and run one collection and one update per terrain; on a
+    heightfield also step an env with the surface foot contact (``env.solver.foot_contact``)."""
     import tempfile
 
     import torch
@@ -90,6 +91,11 @@ def warm_up(terrains: list[str], num_envs: int, algo: str, steps: int = 4) -> No
             runner = OnPolicyRunner(env, cfg, log_dir=log_dir)
             runner.collect()
             runner.alg.update(runner.storage)
+        if env.terrain is not None:
+            cfg.env.solver.foot_contact = "surface"
+            surface = make_env(cfg, "cpu")
+            for _ in range(steps):
+                surface.step(zeros)
 
 
 def precompile(arch: int, prefixes: list[str] | None = None, formats: str = "both",

@@ -205,6 +205,9 @@ RANDOMIZATIONS = {
 """Presets accepted by ``--randomization`` and the functions building them."""
 
 
+FOOT_CONTACTS = ("prism", "surface")
+
+
 @dataclass
 class SolverConfig:
     """MuJoCo-Warp solver sizing and options (per world)."""
@@ -222,6 +225,11 @@ class SolverConfig:
     # depth (MuJoCo-Warp's heightfield collision now and then reports metre-deep contacts that
     # blow a world up; see kernels/contact_depth.py). 0 turns the clamp off.
     contact_depth_limit: float = 1.0
+    # How the foot spheres collide with a heightfield terrain (see kernels/foot_contact.py):
+    # "prism" = MuJoCo-Warp's own collision (GJK/EPA per terrain prism, up to 4 contacts per foot),
+    # "surface" = one contact per foot with the triangulated surface, from this project's kernel.
+    # No effect on a plane.
+    foot_contact: str = "prism"
 
 
 @dataclass
@@ -329,6 +337,8 @@ def validate(cfg: EnvConfig) -> None:
         go2.leg_geoms(cfg.non_colliding_geoms)
     except ValueError as exc:
         raise ValueError(f"non_colliding_geoms: {exc}") from None
+    if cfg.solver.foot_contact not in FOOT_CONTACTS:
+        raise ValueError(f"solver.foot_contact must be one of {', '.join(FOOT_CONTACTS)}, got {cfg.solver.foot_contact!r}")
     if not cfg.solver.contact_depth_limit >= 0.0:
         raise ValueError(f"solver.contact_depth_limit must be >= 0 (0 turns the clamp off), got {cfg.solver.contact_depth_limit}")
     for name in ("lin_vel_x", "lin_vel_y", "ang_vel_yaw", "heading"):

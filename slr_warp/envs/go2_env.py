@@ -18,11 +18,12 @@ import newton
 from mujoco_warp import OverflowType
 from slr_warp.envs import env_state
 from slr_warp.envs.contact_depth import ContactDepthLimit
+from slr_warp.envs.foot_contact import FootSurfaceContact
 from slr_warp.envs.command_curriculum import CommandCurriculum
 from slr_warp.envs.config import EnvConfig, validate
 from slr_warp.envs.device import resolve_device, share_stream_with_torch
 from slr_warp.envs.randomization import DomainRandomizer
-from slr_warp.envs.scene import build_scene, geom_classes
+from slr_warp.envs.scene import build_scene, geom_classes, geom_foot_ids
 from slr_warp.kernels import commands as cmd_k
 from slr_warp.kernels import contacts as contact_k
 from slr_warp.kernels import kinematics as kin_k
@@ -102,6 +103,10 @@ class Go2Env:
             # warnings to buffer overflows (which drop contacts; see solver_usage()).
             opt = self.solver.mjw_model.opt
             opt.warn_overflow = int(opt.warn_overflow) & ~int(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS)
+            self.foot_surface = None
+            if s.foot_contact == "surface" and terrain is not None:
+                feet = geom_foot_ids(self.solver, self.layout)
+                self.foot_surface = FootSurfaceContact(self.solver, feet, self.device)
             self.depth_limit = None
             if s.contact_depth_limit > 0.0:
                 self.depth_limit = ContactDepthLimit(self.solver, s.contact_depth_limit, self.device)

@@ -110,6 +110,15 @@ def build_scene(num_envs: int, device: str, terrain=None, spawn_height: float = 
     return model, layout
 
 
+def geom_foot_ids(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout) -> list[int]:
+    """MuJoCo geom ids (world 0 template) of the foot shapes, in ``layout.foot_shapes`` order."""
+    geom_to_shape = [int(s) for s in solver.mjc_geom_to_newton_shape.numpy()[0]]
+    missing = [s for s in layout.foot_shapes if s not in geom_to_shape]
+    if missing:
+        raise RuntimeError(f"foot shapes {missing} have no MuJoCo geom")
+    return [geom_to_shape.index(s) for s in layout.foot_shapes]
+
+
 def geom_classes(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout, device: str) -> wp.array:
     """int32 class per MuJoCo geom id (world 0 template): foot index 0..3, TRUNK_CLASS, or -1."""
     geom_to_shape = solver.mjc_geom_to_newton_shape.numpy()[0]

@@ -1,0 +1,265 @@
+"""Foot-sphere surface contact: the kernel against NumPy and MuJoCo, and in the env against a plane."""
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+import warp as wp
+
+from slr_warp.envs.config import go2_eval_env
+from slr_warp.envs.factory import make_env
+from slr_warp.kernels.foot_contact import closest_point_on_triangle, sphere_hfield_contact
+from slr_warp.runners.config import train_config
+
+
+@wp.kernel
+def _closest_kernel(p: wp.array[wp.vec3], tri: wp.array2d[wp.vec3], out: wp.array[wp.vec3]):
+    i = wp.tid()
+    out[i] = closest_point_on_triangle(p[i], tri[i, 0], tri[i, 1], tri[i, 2])
+
+
+@wp.kernel
+def _sphere_kernel(q: wp.array[wp.vec3], radius: float, reach: float, data: wp.array[float], nrow: int, ncol: int,
+                   size: wp.vec4, found: wp.array[int], dist: wp.array[float], normal: wp.array[wp.vec3]):
+    i = wp.tid()
+    f, d, n, _ = sphere_hfield_contact(q[i], radius, reach, data, 0, nrow, ncol, size)
+    found[i] = int(f)
+    dist[i] = d
+    normal[i] = n
+
+
+def _segment_closest(p, a, b):
+    t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+    return a + t * (b - a)
+
+
+def _reference_closest(p, a, b, c):
+    """Projection onto the plane if it falls inside, else the nearest of the three edges' points."""
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n)
+    proj = p - np.dot(p - a, n) * n
+    m = np.array([b - a, c - a]).T
+    uv = np.linalg.lstsq(m, proj - a, rcond=None)[0]
+    if uv[0] >= 0 and uv[1] >= 0 and uv.sum() <= 1:
+        return proj
+    cands = [_segment_closest(p, a, b), _segment_closest(p, b, c), _segment_closest(p, c, a)]
+    return min(cands, key=lambda x: np.linalg.norm(p - x))
+
+
+def test_closest_point_on_triangle_matches_projection_and_edges():
+    rng = np.random.default_rng(0)
+    n = 400
+    tri = rng.normal(size=(n, 3, 3)).astype(np.float32)
+    p = (rng.normal(size=(n, 3)) * 1.5).astype(np.float32)
+    out = wp.zeros(n, dtype=wp.vec3)
+    wp.launch(_closest_kernel, dim=n, inputs=[wp.array(p, dtype=wp.vec3), wp.array(tri, dtype=wp.vec3)], outputs=[out])
+    expected = np.array([_reference_closest(p[i].astype(np.float64), *tri[i].astype(np.float64)) for i in range(n)])
+    np.testing.assert_allclose(out.numpy(), expected, atol=2e-5)
+
+
+def _grid(rng, nrow=7, ncol=9, half=(0.4, 0.3), top=0.2):
+    data = rng.uniform(0.0, 1.0, (nrow, ncol)).astype(np.float32)
+    size = np.array([half[0], half[1], top, 0.1], dtype=np.float32)
+    return data, size
+
+
+def _vertex(data, size, c, r):
+    nrow, ncol = data.shape
+    dx, dy = 2 * size[0] / (ncol - 1), 2 * size[1] / (nrow - 1)
+    return np.array([dx * c - size[0], dy * r - size[1], data[r, c] * size[2]], dtype=np.float64)
+
+
+def _triangles(data, size):
+    """MuJoCo's split of every cell: (c, r+1), (c, r), (c+1, r+1) and (c, r), (c+1, r+1), (c+1, r)."""
+    nrow, ncol = data.shape
+    out = []
+    for r in range(nrow - 1):
+        for c in range(ncol - 1):
+            v = lambda cc, rr: _vertex(data, size, cc, rr)  # noqa: E731
+            out.append((v(c, r + 1), v(c, r), v(c + 1, r + 1)))
+            out.append((v(c, r), v(c + 1, r + 1), v(c + 1, r)))
+    return out
+
+
+def _surface_height(data, size, x, y):
+    """Height of the triangulated surface at (x, y), from the triangle whose xy footprint holds it."""
+    for a, b, c in _triangles(data, size):
+        m = np.array([b[:2] - a[:2], c[:2] - a[:2]]).T
+        uv = np.linalg.solve(m, np.array([x, y]) - a[:2])
+        if uv.min() >= -1e-9 and uv.sum() <= 1 + 1e-9:
+            return a[2] + uv[0] * (b[2] - a[2]) + uv[1] * (c[2] - a[2])
+    raise AssertionError("point outside the grid")
+
+
+def _run_sphere(q, radius, reach, data, size):
+    n = len(q)
+    found, dist, normal = wp.zeros(n, dtype=int), wp.zeros(n, dtype=float), wp.zeros(n, dtype=wp.vec3)
+    wp.launch(_sphere_kernel, dim=n,
+              inputs=[wp.array(q.astype(np.float32), dtype=wp.vec3), radius, reach,
+                      wp.array(data.ravel(), dtype=float), data.shape[0], data.shape[1], wp.vec4(*size)],
+              outputs=[found, dist, normal])
+    return found.numpy(), dist.numpy(), normal.numpy()
+
+
+def test_sphere_above_the_surface_gets_the_nearest_surface_point():
+    rng = np.random.default_rng(1)
+    data, size = _grid(rng)
+    radius, reach = 0.03, 0.01
+    xy = rng.uniform([-0.35, -0.25], [0.35, 0.25], (300, 2))
+    z = np.array([_surface_height(data, size, x, y) for x, y in xy]) + rng.uniform(0.0, 0.06, 300)
+    q = np.column_stack([xy, z])
+    found, dist, normal = _run_sphere(q, radius, reach, data, size)
+    tris = _triangles(data, size)
+    near = []
+    for p in q:
+        pts = [_reference_closest(p, *t) for t in tris]
+        near.append(min(pts, key=lambda x: np.linalg.norm(p - x)))
+    near = np.array(near)
+    gap = np.linalg.norm(q - near, axis=1)
+    assert found.all()
+    in_reach = gap < radius + reach  # beyond the reach the search box may miss the nearest cell
+    assert 100 < in_reach.sum() < 300
+    np.testing.assert_allclose(dist[in_reach], gap[in_reach] - radius, atol=2e-5)
+    expected_n = (q - near)[in_reach] / gap[in_reach, None]
+    np.testing.assert_allclose(normal[in_reach], expected_n, atol=2e-3)
+    assert (dist[~in_reach] >= reach - 2e-5).all()  # nothing reported in reach that is not
+
+
+def test_sphere_centre_below_the_surface_gets_its_face():
+    rng = np.random.default_rng(2)
+    data, size = _grid(rng)
+    radius = 0.02
+    xy = rng.uniform([-0.35, -0.25], [0.35, 0.25], (100, 2))
+    depth = rng.uniform(0.001, 0.05, 100)
+    z = np.array([_surface_height(data, size, x, y) for x, y in xy]) - depth
+    q = np.column_stack([xy, z])
+    found, dist, normal = _run_sphere(q, radius, 0.0, data, size)
+    assert found.all()
+    for i, (x, y) in enumerate(xy):
+        # the face under the centre: its upward normal from finite differences of the surface
+        h = 1e-5
+        hx = (_surface_height(data, size, x + h, y) - _surface_height(data, size, x - h, y)) / (2 * h)
+        hy = (_surface_height(data, size, x, y + h) - _surface_height(data, size, x, y - h)) / (2 * h)
+        n = np.array([-hx, -hy, 1.0]) / np.sqrt(hx * hx + hy * hy + 1.0)
+        if np.abs(n - normal[i]).max() > 1e-2:  # the centre sits within h of a triangle edge
+            continue
+        np.testing.assert_allclose(dist[i], -depth[i] * n[2] - radius, atol=2e-5)
+
+
+def test_outside_the_field_there_is_no_contact():
+    data, size = _grid(np.random.default_rng(3))
+    found, _, _ = _run_sphere(np.array([[0.45, 0.0, 0.0], [0.0, -0.31, 0.1]]), 0.02, 0.01, data, size)
+    assert not found.any()
+
+
+HFIELD_XML = """
+<mujoco>
+  <asset><hfield name="h" nrow="{nrow}" ncol="{ncol}" size="{sx} {sy} {sz} {base}"/></asset>
+  <worldbody>
+    <geom type="hfield" hfield="h"/>
+    <body pos="{x} {y} {z}"><freejoint/><geom type="sphere" size="{r}"/></body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_inside_a_triangle_mujoco_gives_the_same_contact():
+    """Away from every edge one prism alone touches the sphere: MuJoCo's GJK/EPA contact is the face contact."""
+    rng = np.random.default_rng(4)
+    data, size = _grid(rng, nrow=5, ncol=5, half=(0.4, 0.4), top=0.1)
+    radius = 0.02
+    checked = 0
+    dx = 2 * size[0] / 4
+    for _ in range(20):
+        # near the centroid of a random triangle of a random cell (cells are 0.2 m; diagonal u == v)
+        c, r = rng.integers(0, 4, 2)
+        cu, cv = (1 / 3, 2 / 3) if rng.random() < 0.5 else (2 / 3, 1 / 3)
+        x = (c + cu + rng.uniform(-0.03, 0.03)) * dx - size[0]
+        y = (r + cv + rng.uniform(-0.03, 0.03)) * dx - size[1]
+        u, v = (x + size[0]) / dx % 1.0, (y + size[1]) / dx % 1.0
+        if min(u, v, 1 - u, 1 - v, abs(u - v) / np.sqrt(2)) * dx < 1.5 * radius:
+            continue
+        z = _surface_height(data, size, x, y) + rng.uniform(0.005, 0.015)
+        xml = HFIELD_XML.format(nrow=5, ncol=5, sx=size[0], sy=size[1], sz=size[2], base=size[3], x=x, y=y, z=z, r=radius)
+        m = mujoco.MjModel.from_xml_string(xml)
+        m.hfield_data[:] = data.ravel()
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        assert d.ncon >= 1
+        mj_dist, mj_normal = d.contact.dist[0], d.contact.frame[0, :3]
+        found, dist, normal = _run_sphere(np.array([[x, y, z]]), radius, 0.0, data, size)
+        assert found[0]
+        assert dist[0] == pytest.approx(mj_dist, abs=2e-4)
+        np.testing.assert_allclose(normal[0], mj_normal, atol=5e-3)
+        checked += 1
+    assert checked >= 15
+
+
+def _standing_env(terrain: str, foot_contact: str):
+    cfg = train_config("slr", num_envs=4, seed=5, terrain=terrain)
+    env_cfg = go2_eval_env(cfg.env)
+    cfg.env = dataclasses.replace(env_cfg, solver=dataclasses.replace(env_cfg.solver, foot_contact=foot_contact))
+    env = make_env(cfg, "cpu")
+    env.reset()
+    return env
+
+
+def _foot_contacts(env):
+    d = env.solver.mjw_data
+    k = int(d.nacon.numpy()[0])
+    geom, world, dist, frame = (d.contact.geom.numpy()[:k], d.contact.worldid.numpy()[:k],
+                                d.contact.dist.numpy()[:k], d.contact.frame.numpy()[:k])
+    classes = env.geom_class.numpy()
+    foot = (classes[geom[:, 1]] >= 0) & (classes[geom[:, 1]] < 4)
+    return geom[foot], world[foot], dist[foot], frame[foot]
+
+
+def test_on_a_flat_heightfield_the_surface_contact_stands_like_a_plane():
+    plane, flat = _standing_env("plane", "surface"), _standing_env("flat", "surface")
+    assert flat.foot_surface is not None and flat.foot_surface.removed_pairs == 4
+    assert plane.foot_surface is None  # nothing to replace on a plane
+    zeros = torch.zeros(4, 12)
+    for _ in range(60):
+        plane.step(zeros)
+        flat.step(zeros)
+    geom, world, dist, frame = _foot_contacts(flat)
+    # one contact per touching foot, pointing straight up
+    pairs = set(zip(world.tolist(), geom[:, 1].tolist()))
+    assert len(pairs) == len(world) == 16
+    np.testing.assert_allclose(frame[:, 0], np.tile([0.0, 0.0, 1.0], (16, 1)), atol=1e-6)
+    # the standing robots move exactly as on the plane: base height above the ground, orientation,
+    # joints (MuJoCo-Warp's prism contacts differ here by ~1 mm, 4e-3 and 2e-2 rad)
+    qp = plane.state_0.joint_q.numpy().reshape(4, -1)
+    qf = flat.state_0.joint_q.numpy().reshape(4, -1)
+    ground = flat.terrain.terrain.heights.max()  # the flat cells are level with the border
+    np.testing.assert_allclose(qf[:, 2] - ground, qp[:, 2], atol=1e-5)
+    np.testing.assert_allclose(qf[:, 3:], qp[:, 3:], atol=1e-4)
+
+
+def test_surface_contacts_replace_the_prism_ones_on_rough_terrain():
+    prism, surface = _standing_env("rough", "prism"), _standing_env("rough", "surface")
+    zeros = torch.zeros(4, 12)
+    for _ in range(30):
+        prism.step(zeros)
+        surface.step(zeros)
+    geom, world, dist, frame = _foot_contacts(surface)
+    assert len(world) > 0
+    assert len(set(zip(world.tolist(), geom[:, 1].tolist()))) == len(world)  # at most one per foot
+    assert (frame[:, 0, 2] > 0.5).all()  # normals point out of the terrain
+    assert np.isfinite(surface.state_0.joint_q.numpy()).all()
+    # the other robot geoms still collide through MuJoCo-Warp: the pair list lost only the feet
+    m_p, m_s = prism.solver.mjw_model, surface.solver.mjw_model
+    assert m_s.nxn_geom_pair_filtered.shape[0] == m_p.nxn_geom_pair_filtered.shape[0] - 4
+    # standing on the same cells the two contact models hold the bases at nearly the same height
+    zp = prism.state_0.joint_q.numpy().reshape(4, -1)[:, 2]
+    zs = surface.state_0.joint_q.numpy().reshape(4, -1)[:, 2]
+    np.testing.assert_allclose(zs, zp, atol=0.02)
+
+
+def test_a_bad_foot_contact_name_is_a_clear_error():
+    cfg = train_config("slr", num_envs=2, seed=5, terrain="plane")
+    cfg.env = dataclasses.replace(cfg.env, solver=dataclasses.replace(cfg.env.solver, foot_contact="mesh"))
+    with pytest.raises(ValueError, match="foot_contact must be one of prism, surface"):
+        make_env(cfg, "cpu")
