@@ -1,6 +1,7 @@
 """Foot-sphere surface contact: the kernel against NumPy and MuJoCo, and in the env against a plane."""
 
 import dataclasses
+import json
 
 import mujoco
 import numpy as np
@@ -263,3 +264,19 @@ def test_a_bad_foot_contact_name_is_a_clear_error():
     cfg.env = dataclasses.replace(cfg.env, solver=dataclasses.replace(cfg.env.solver, foot_contact="mesh"))
     with pytest.raises(ValueError, match="foot_contact must be one of prism, surface"):
         make_env(cfg, "cpu")
+
+
+def test_bench_sweep_takes_the_foot_contact_and_records_it(tmp_path, capsys):
+    from slr_warp.bench import main
+
+    out = tmp_path / "sweep.json"
+    assert main(["--device", "cpu", "--num-envs", "2", "--terrain", "flat", "--steps", "2", "--solver-sweep", "10,20",
+                 "--foot-contact", "surface", "--json", str(out)]) == 0
+    row = json.loads(out.read_text())["solver_sweep"][0]
+    assert row["foot_contact"] == "surface"
+    # two landed robots on a flat heightfield: exactly the eight feet touch, one contact each
+    assert row["contacts_per_world"] == 4.0
+    assert "Foot contact: surface" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["--device", "cpu", "--foot-contact", "mesh"])
+    assert "invalid choice: 'mesh'" in capsys.readouterr().err
