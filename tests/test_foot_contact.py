@@ -280,3 +280,17 @@ def test_bench_sweep_takes_the_foot_contact_and_records_it(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["--device", "cpu", "--foot-contact", "mesh"])
     assert "invalid choice: 'mesh'" in capsys.readouterr().err
+
+
+def test_collision_hooks_run_in_order_and_leave_with_their_model():
+    import gc
+
+    from slr_warp.envs import collision_hooks
+
+    env = _standing_env("flat", "surface")
+    key = id(env.solver.mjw_model)
+    names = [hook.__qualname__ for _, hook in collision_hooks._hooks[key]]
+    assert names == ["FootSurfaceContact.apply", "ContactDepthLimit.apply"]  # contacts first, then the clamp
+    del env
+    gc.collect()
+    assert key not in collision_hooks._hooks

@@ -22,7 +22,7 @@ _original_collision = None
 def _collision_with_hooks(m, d, *args, **kwargs):
     _original_collision(m, d, *args, **kwargs)
     for _, hook in _hooks.get(id(m), ()):
-        hook(d)
+        hook(m, d)
 
 
 def _install() -> None:
@@ -33,7 +33,9 @@ def _install() -> None:
 
 
 def add_collision_hook(mjw_model, hook: Callable, order: int) -> None:
-    """Call ``hook(d)`` after every collision pass of ``mjw_model`` (MuJoCo-Warp data ``d``)."""
+    """Call ``hook(m, d)`` after every collision pass of ``mjw_model`` (``m``; MuJoCo-Warp data ``d``).
+
+    The hook must not hold a reference to the model: the entry is dropped when the model is."""
     _install()
     key = id(mjw_model)
     if key not in _hooks:

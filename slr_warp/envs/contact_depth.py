@@ -38,8 +38,8 @@ class ContactDepthLimit:
         self.clamped_count = wp.zeros(1, dtype=int, device=device)
         add_collision_hook(solver.mjw_model, self.apply, CLAMP_ORDER)
 
-    def apply(self, d) -> None:
-        """Clamp the contacts in MuJoCo-Warp data ``d`` (after its collision detection)."""
+    def apply(self, m, d) -> None:
+        """Clamp the contacts in MuJoCo-Warp data ``d`` of model ``m`` (after its collision detection)."""
         wp.launch(
             clamp_contact_depth_kernel,
             dim=d.naconmax,

@@ -60,13 +60,12 @@ class FootSurfaceContact:
         self.hfield_geom = int(hfields[0])
         self.foot_geoms = wp.array(foot_geoms, dtype=int, device=device)
         self.device = device
-        self.model = m
         self.removed_pairs = _remove_pairs(m, self.hfield_geom, foot_geoms, device)
         add_collision_hook(m, self.apply, FOOT_CONTACT_ORDER)
 
-    def apply(self, d) -> None:
-        """Append the foot contacts to MuJoCo-Warp data ``d`` (after its collision detection)."""
-        m, c = self.model, d.contact
+    def apply(self, m, d) -> None:
+        """Append the foot contacts to MuJoCo-Warp data ``d`` of model ``m`` (after its collision detection)."""
+        c = d.contact
         wp.launch(
             foot_hfield_contact_kernel,
             dim=(d.nworld, self.foot_geoms.shape[0]),
