@@ -18,10 +18,10 @@ import newton
 from mujoco_warp import OverflowType
 from slr_warp.envs import env_state
 from slr_warp.envs.contact_depth import ContactDepthLimit
-from slr_warp.envs.foot_contact import FootSurfaceContact
 from slr_warp.envs.command_curriculum import CommandCurriculum
 from slr_warp.envs.config import EnvConfig, validate
 from slr_warp.envs.device import resolve_device, share_stream_with_torch
+from slr_warp.envs.foot_contact import FootSurfaceContact
 from slr_warp.envs.randomization import DomainRandomizer
 from slr_warp.envs.scene import build_scene, geom_classes, geom_foot_ids
 from slr_warp.kernels import commands as cmd_k
