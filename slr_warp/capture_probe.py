@@ -24,10 +24,14 @@ import contextlib
 import json
 import sys
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from slr_warp.cli.checks import number_problems, output_file_problems
 from slr_warp.runners.config import ALGORITHMS, train_config
 from slr_warp.terrains.config import spec_problem
+
+if TYPE_CHECKING:  # torch loads only once the command line is known to be good
+    import torch
 
 NEEDS_CUDA = "the capture probe needs a CUDA device (--device cuda): CUDA graphs are not captured on CPU"
 
