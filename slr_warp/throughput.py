@@ -230,8 +230,13 @@ def _captured_learning(runner, iterations: int, device: str) -> dict:
         return {"captured_update_error": f"{type(exc).__name__}: {exc}"[:2000]}
 
 
+IN_SOLVER_STEP = ("contact_depth", "foot_contact")
+"""Kernel modules of this project that run inside MuJoCo-Warp's step (collision hooks): physics."""
+
+
 def project_kernel_names() -> set[str]:
-    """Names of the Warp kernels this project defines (the env layer around the physics)."""
+    """Names of the Warp kernels this project defines around the physics (the env layer); the
+    collision hooks' kernels (``IN_SOLVER_STEP``) run inside the solver step and count as physics."""
     import importlib
     import pkgutil
 
@@ -239,6 +244,8 @@ def project_kernel_names() -> set[str]:
 
     names = set()
     for info in pkgutil.iter_modules(pkg.__path__):
+        if info.name in IN_SOLVER_STEP:
+            continue
         module = importlib.import_module(f"{pkg.__name__}.{info.name}")
         names.update(v.key for v in vars(module).values() if isinstance(v, wp.Kernel))
     return names

@@ -31,6 +31,8 @@ def test_profile_split_knows_the_env_layer_kernels():
     # the PD law (run every substep) and the fused reward kernel belong to the env layer
     assert {"pd_torque_kernel", "compute_rewards", "observation_kernel"} <= names
     assert not any(n.startswith("mjw") for n in names)
+    # the collision hooks run inside the solver step, timed with the physics
+    assert not {"clamp_contact_depth_kernel", "foot_hfield_contact_kernel"} & names
 
 
 def test_solver_sweep_restores_the_caps_and_reports_iterations(tmp_path, capsys):
