@@ -294,3 +294,24 @@ def test_collision_hooks_run_in_order_and_leave_with_their_model():
     del env
     gc.collect()
     assert key not in collision_hooks._hooks
+
+
+def test_surface_contacts_carry_each_worlds_randomised_friction():
+    cfg = train_config("slr", num_envs=4, seed=6, terrain="flat")  # training config: friction randomised per world
+    cfg.env = dataclasses.replace(cfg.env, solver=dataclasses.replace(cfg.env.solver, foot_contact="surface"))
+    env = make_env(cfg, "cpu")
+    env.reset()
+    for _ in range(30):  # landed
+        env.step(torch.zeros(4, 12))
+    geom, world, _, _ = _foot_contacts(env)
+    d = env.solver.mjw_data
+    k = int(d.nacon.numpy()[0])
+    friction = d.contact.friction.numpy()[:k]
+    classes = env.geom_class.numpy()
+    foot = (classes[d.contact.geom.numpy()[:k, 1]] >= 0) & (classes[d.contact.geom.numpy()[:k, 1]] < 4)
+    geom_friction = env.solver.mjw_model.geom_friction.numpy()  # (worlds or 1, ngeom, 3)
+    rows = world % geom_friction.shape[0]
+    # MuJoCo's rule for two geoms of equal priority: the larger sliding friction of the pair
+    expected = np.maximum(geom_friction[rows, geom[:, 0], 0], geom_friction[rows, geom[:, 1], 0])
+    np.testing.assert_allclose(friction[foot][:, 0], expected, rtol=1e-6)
+    assert len(np.unique(expected.round(6))) > 1  # the worlds really differ
