@@ -14,6 +14,10 @@ diagonal as MuJoCo's prisms (from sample (c, r) to (c + 1, r + 1)), and a foot g
 - centre below the surface (a penetration deeper than the radius): the face of the triangle under
   the centre; distance (q - a) . n - radius < -radius, normal the face normal n.
 
+A centre outside the field's xy extent gets no contact (MuJoCo-Warp's edge prisms would still
+touch a sphere overhanging the border by up to its radius); the terrain's flat border keeps
+robots away from the edge.
+
 The contact is written like MuJoCo-Warp's own (``write_contact``, material and margins mixed by
 ``contact_margin_gap`` / ``contact_material_params`` for the (heightfield, foot) geom pair), so
 the constraint solver, the contact flags and the depth clamp see it as any other contact.

@@ -144,8 +144,7 @@ def test_sphere_centre_below_the_surface_gets_its_face():
         hx = (_surface_height(data, size, x + h, y) - _surface_height(data, size, x - h, y)) / (2 * h)
         hy = (_surface_height(data, size, x, y + h) - _surface_height(data, size, x, y - h)) / (2 * h)
         n = np.array([-hx, -hy, 1.0]) / np.sqrt(hx * hx + hy * hy + 1.0)
-        if np.abs(n - normal[i]).max() > 1e-2:  # the centre sits within h of a triangle edge
-            continue
+        np.testing.assert_allclose(normal[i], n, atol=1e-3)  # (no sample of this seed lies within h of an edge)
         np.testing.assert_allclose(dist[i], -depth[i] * n[2] - radius, atol=2e-5)
 
 
@@ -169,13 +168,13 @@ HFIELD_XML = """
 def test_inside_a_triangle_mujoco_gives_the_same_contact():
     """Away from every edge one prism alone touches the sphere: MuJoCo's GJK/EPA contact is the face contact."""
     rng = np.random.default_rng(4)
-    data, size = _grid(rng, nrow=5, ncol=5, half=(0.4, 0.4), top=0.1)
+    data, size = _grid(rng, nrow=5, ncol=7, half=(0.6, 0.4), top=0.1)  # not square: rows and columns differ
     radius = 0.02
     checked = 0
-    dx = 2 * size[0] / 4
+    dx = 2 * size[0] / 6  # 0.2 m along x and y
     for _ in range(20):
-        # near the centroid of a random triangle of a random cell (cells are 0.2 m; diagonal u == v)
-        c, r = rng.integers(0, 4, 2)
+        # near the centroid of a random triangle of a random cell (diagonal u == v)
+        c, r = rng.integers(0, 6), rng.integers(0, 4)
         cu, cv = (1 / 3, 2 / 3) if rng.random() < 0.5 else (2 / 3, 1 / 3)
         x = (c + cu + rng.uniform(-0.03, 0.03)) * dx - size[0]
         y = (r + cv + rng.uniform(-0.03, 0.03)) * dx - size[1]
@@ -183,7 +182,7 @@ def test_inside_a_triangle_mujoco_gives_the_same_contact():
         if min(u, v, 1 - u, 1 - v, abs(u - v) / np.sqrt(2)) * dx < 1.5 * radius:
             continue
         z = _surface_height(data, size, x, y) + rng.uniform(0.005, 0.015)
-        xml = HFIELD_XML.format(nrow=5, ncol=5, sx=size[0], sy=size[1], sz=size[2], base=size[3], x=x, y=y, z=z, r=radius)
+        xml = HFIELD_XML.format(nrow=5, ncol=7, sx=size[0], sy=size[1], sz=size[2], base=size[3], x=x, y=y, z=z, r=radius)
         m = mujoco.MjModel.from_xml_string(xml)
         m.hfield_data[:] = data.ravel()
         d = mujoco.MjData(m)
@@ -282,18 +281,19 @@ def test_bench_sweep_takes_the_foot_contact_and_records_it(tmp_path, capsys):
     assert "invalid choice: 'mesh'" in capsys.readouterr().err
 
 
-def test_collision_hooks_run_in_order_and_leave_with_their_model():
-    import gc
+def test_collision_hooks_run_in_order_on_their_own_model_only():
+    from slr_warp.envs.collision_hooks import HookChain, add_collision_hook
 
-    from slr_warp.envs import collision_hooks
-
-    env = _standing_env("flat", "surface")
-    key = id(env.solver.mjw_model)
-    names = [hook.__qualname__ for _, hook in collision_hooks._hooks[key]]
+    env, plane = _standing_env("flat", "surface"), _standing_env("plane", "surface")
+    chain = env.solver.mjw_model.callback.contactfilter
+    assert isinstance(chain, HookChain)
+    names = [hook.__qualname__ for _, hook in chain.hooks]
     assert names == ["FootSurfaceContact.apply", "ContactDepthLimit.apply"]  # contacts first, then the clamp
-    del env
-    gc.collect()
-    assert key not in collision_hooks._hooks
+    assert [hook.__qualname__ for _, hook in plane.solver.mjw_model.callback.contactfilter.hooks] == [
+        "ContactDepthLimit.apply"]
+    plane.solver.mjw_model.callback.contactfilter = print  # a slot taken by something else is refused
+    with pytest.raises(RuntimeError, match="already has a contact filter callback"):
+        add_collision_hook(plane.solver.mjw_model, lambda m, d: None, 0)
 
 
 def test_surface_contacts_carry_each_worlds_randomised_friction():
@@ -315,3 +315,16 @@ def test_surface_contacts_carry_each_worlds_randomised_friction():
     expected = np.maximum(geom_friction[rows, geom[:, 0], 0], geom_friction[rows, geom[:, 1], 0])
     np.testing.assert_allclose(friction[foot][:, 0], expected, rtol=1e-6)
     assert len(np.unique(expected.round(6))) > 1  # the worlds really differ
+
+
+def test_feet_that_are_not_spheres_or_do_not_touch_the_terrain_are_refused():
+    from slr_warp.envs.foot_contact import FootSurfaceContact
+    from slr_warp.envs.scene import geom_foot_ids
+
+    env = _standing_env("flat", "surface")
+    trunk = int(np.flatnonzero(env.geom_class.numpy() == 4)[0])
+    with pytest.raises(ValueError, match=f"geoms \\[{trunk}\\] are not spheres"):
+        FootSurfaceContact(env.solver, [trunk], "cpu")
+    feet = geom_foot_ids(env.solver, env.layout)
+    with pytest.raises(ValueError, match="do not collide with the heightfield"):  # their pairs are gone already
+        FootSurfaceContact(env.solver, feet, "cpu")

@@ -1,46 +1,40 @@
 """Run this project's kernels inside MuJoCo-Warp's step, between collision and the constraints.
 
-MuJoCo-Warp has no such hook, so one is made by wrapping its collision function
-(``mujoco_warp._src.collision_driver.collision``, which ``forward.fwd_position`` calls through the
-module) once per process. The wrapper runs the hooks registered for the MuJoCo-Warp model being
-stepped, in ``order`` (lowest first), and only for models registered here (one per env), so other
-models in the same process (an unlimited env, a sim-to-sim check) are untouched. Hooks launch
-kernels only, so they are captured with the env's graph.
+MuJoCo-Warp calls a model's ``m.callback.contactfilter(m, d)`` at the end of its collision
+detection (after the narrowphase, skipped when contacts are disabled) and before it builds the
+constraints. :func:`add_collision_hook` chains this project's hooks into that slot of one
+MuJoCo-Warp model (one per env), run in ``order`` (lowest first); other models in the same
+process (an unlimited env, a sim-to-sim check) are untouched. Hooks launch kernels only, so they
+are captured with the env's graph.
 """
 
 from __future__ import annotations
 
-import weakref
 from typing import Callable
 
-from mujoco_warp._src import collision_driver
 
-_hooks: dict[int, list[tuple[int, Callable]]] = {}
-_original_collision = None
+class HookChain:
+    """The hooks of one model as (order, hook) pairs, called as ``hook(m, d)`` in order."""
 
+    def __init__(self):
+        self.hooks: list[tuple[int, Callable]] = []
 
-def _collision_with_hooks(m, d, *args, **kwargs):
-    _original_collision(m, d, *args, **kwargs)
-    for _, hook in _hooks.get(id(m), ()):
-        hook(m, d)
-
-
-def _install() -> None:
-    global _original_collision
-    if _original_collision is None:
-        _original_collision = collision_driver.collision
-        collision_driver.collision = _collision_with_hooks
+    def __call__(self, m, d) -> None:
+        for _, hook in self.hooks:
+            hook(m, d)
 
 
 def add_collision_hook(mjw_model, hook: Callable, order: int) -> None:
     """Call ``hook(m, d)`` after every collision pass of ``mjw_model`` (``m``; MuJoCo-Warp data ``d``).
 
-    The hook must not hold a reference to the model: the entry is dropped when the model is."""
-    _install()
-    key = id(mjw_model)
-    if key not in _hooks:
-        _hooks[key] = []
-        # the entry leaves with its model, before the model's id can be reused
-        weakref.finalize(mjw_model, _hooks.pop, key, None)
-    _hooks[key].append((order, hook))
-    _hooks[key].sort(key=lambda item: item[0])
+    Raises RuntimeError when the model's contact filter callback is already taken by something else.
+    """
+    chain = mjw_model.callback.contactfilter
+    if chain is None:
+        chain = HookChain()
+        mjw_model.callback.contactfilter = chain
+    elif not isinstance(chain, HookChain):
+        raise RuntimeError(f"the MuJoCo-Warp model already has a contact filter callback ({chain!r}); "
+                           "the env's collision hooks need that slot")
+    chain.hooks.append((order, hook))
+    chain.hooks.sort(key=lambda item: item[0])
