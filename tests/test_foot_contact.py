@@ -206,14 +206,14 @@ def _standing_env(terrain: str, foot_contact: str):
     return env
 
 
-def _foot_contacts(env):
+def _foot_contacts(env, field_names=("geom", "worldid", "dist", "frame")):
+    """The named ``d.contact`` fields of the contacts in use whose second geom is a foot."""
     d = env.solver.mjw_data
     k = int(d.nacon.numpy()[0])
-    geom, world, dist, frame = (d.contact.geom.numpy()[:k], d.contact.worldid.numpy()[:k],
-                                d.contact.dist.numpy()[:k], d.contact.frame.numpy()[:k])
+    geom = d.contact.geom.numpy()[:k]
     classes = env.geom_class.numpy()
     foot = (classes[geom[:, 1]] >= 0) & (classes[geom[:, 1]] < 4)
-    return geom[foot], world[foot], dist[foot], frame[foot]
+    return tuple(getattr(d.contact, name).numpy()[:k][foot] for name in field_names)
 
 
 def test_on_a_flat_heightfield_the_surface_contact_stands_like_a_plane():
@@ -303,17 +303,12 @@ def test_surface_contacts_carry_each_worlds_randomised_friction():
     env.reset()
     for _ in range(30):  # landed
         env.step(torch.zeros(4, 12))
-    geom, world, _, _ = _foot_contacts(env)
-    d = env.solver.mjw_data
-    k = int(d.nacon.numpy()[0])
-    friction = d.contact.friction.numpy()[:k]
-    classes = env.geom_class.numpy()
-    foot = (classes[d.contact.geom.numpy()[:k, 1]] >= 0) & (classes[d.contact.geom.numpy()[:k, 1]] < 4)
+    geom, world, friction = _foot_contacts(env, ("geom", "worldid", "friction"))
     geom_friction = env.solver.mjw_model.geom_friction.numpy()  # (worlds or 1, ngeom, 3)
     rows = world % geom_friction.shape[0]
     # MuJoCo's rule for two geoms of equal priority: the larger sliding friction of the pair
     expected = np.maximum(geom_friction[rows, geom[:, 0], 0], geom_friction[rows, geom[:, 1], 0])
-    np.testing.assert_allclose(friction[foot][:, 0], expected, rtol=1e-6)
+    np.testing.assert_allclose(friction[:, 0], expected, rtol=1e-6)
     assert len(np.unique(expected.round(6))) > 1  # the worlds really differ
 
 

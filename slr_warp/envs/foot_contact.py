@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from mujoco_warp._src.math import upper_tri_index
 from mujoco_warp._src.types import EnableBit, GeomType
 from slr_warp.envs.collision_hooks import add_collision_hook
 from slr_warp.kernels.foot_contact import foot_hfield_contact_kernel
@@ -41,10 +42,8 @@ def _remove_pairs(mjw_model, hfield_geom: int, foot_geoms: list[int], device: st
     mjw_model.nxn_pairid_filtered = wp.array(pairids[~drop], dtype=wp.vec2i, device=device)
     # the sweep-and-prune broadphase reads the full table: mark the pairs excluded (-2) there too
     full = mjw_model.nxn_pairid.numpy()
-    ngeom = int(mjw_model.ngeom)
     for g in feet:
-        i, j = min(g, hfield_geom), max(g, hfield_geom)
-        full[(i * (2 * ngeom - i - 3)) // 2 + j - 1] = (-2, -1)
+        full[upper_tri_index(int(mjw_model.ngeom), min(g, hfield_geom), max(g, hfield_geom))] = (-2, -1)
     mjw_model.nxn_pairid = wp.array(full, dtype=wp.vec2i, device=device)
 
 

@@ -110,17 +110,9 @@ def build_scene(num_envs: int, device: str, terrain=None, spawn_height: float = 
     return model, layout
 
 
-def geom_foot_ids(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout) -> list[int]:
-    """MuJoCo geom ids (world 0 template) of the foot shapes, in ``layout.foot_shapes`` order."""
-    geom_to_shape = [int(s) for s in solver.mjc_geom_to_newton_shape.numpy()[0]]
-    missing = [s for s in layout.foot_shapes if s not in geom_to_shape]
-    if missing:
-        raise RuntimeError(f"foot shapes {missing} have no MuJoCo geom")
-    return [geom_to_shape.index(s) for s in layout.foot_shapes]
-
-
-def geom_classes(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout, device: str) -> wp.array:
-    """int32 class per MuJoCo geom id (world 0 template): foot index 0..3, TRUNK_CLASS, or -1."""
+def _geom_class_map(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout) -> np.ndarray:
+    """int32 class per MuJoCo geom id (world 0 template): foot index 0..3, TRUNK_CLASS, or -1;
+    raises RuntimeError unless every foot and trunk shape has exactly one geom."""
     geom_to_shape = solver.mjc_geom_to_newton_shape.numpy()[0]
     classes = {shape: i for i, shape in enumerate(layout.foot_shapes)}
     classes.update({shape: TRUNK_CLASS for shape in layout.trunk_shapes})
@@ -129,4 +121,15 @@ def geom_classes(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout, devic
         raise RuntimeError("could not find one MuJoCo geom per foot shape")
     if (mapping == TRUNK_CLASS).sum() != len(layout.trunk_shapes):
         raise RuntimeError(f"found {(mapping == TRUNK_CLASS).sum()} MuJoCo geoms for {len(layout.trunk_shapes)} trunk shapes")
-    return wp.array(mapping, dtype=wp.int32, device=device)
+    return mapping
+
+
+def geom_classes(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout, device: str) -> wp.array:
+    """int32 class per MuJoCo geom id (world 0 template): foot index 0..3, TRUNK_CLASS, or -1."""
+    return wp.array(_geom_class_map(solver, layout), dtype=wp.int32, device=device)
+
+
+def geom_foot_ids(solver: newton.solvers.SolverMuJoCo, layout: RobotLayout) -> list[int]:
+    """MuJoCo geom ids (world 0 template) of the foot shapes, in ``layout.foot_shapes`` order."""
+    mapping = _geom_class_map(solver, layout)
+    return [int(np.flatnonzero(mapping == k)[0]) for k in range(len(layout.foot_shapes))]
