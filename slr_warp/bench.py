@@ -14,7 +14,7 @@ import sys
 import time
 
 from slr_warp.cli.checks import number_problems, output_file_problems
-from slr_warp.envs.config import FOOT_CONTACTS
+from slr_warp.envs.config import CUDA_STREAMS, FOOT_CONTACTS
 from slr_warp.robots import go2
 from slr_warp.runners.config import ALGORITHMS
 
@@ -42,6 +42,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--foot-contact", choices=FOOT_CONTACTS, default="prism",
                    help="how the feet collide with a heightfield (env.solver.foot_contact): MuJoCo-Warp's prisms "
                    "or one surface contact per foot")
+    p.add_argument("--cuda-stream", choices=CUDA_STREAMS, default="blocking",
+                   help="the CUDA stream Warp and torch share (env.cuda_stream): Warp's own, blocking stream or a "
+                   "non-blocking stream made by torch")
     args = p.parse_args(argv)
     problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--steps": (args.steps, ">=1"),
                                 "--iterations": (args.iterations, ">=1")})
@@ -66,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
             terrain_from_spec(terrain)  # an unknown name or unreadable scene fails here, not after a size
     except (DeviceError, TerrainSpecError) as exc:
         p.error(str(exc))
-    from slr_warp.throughput import bench_one, device_name
+    from slr_warp.throughput import EnvVariant, bench_one, device_name
+    args.variant = EnvVariant(tuple(args.non_colliding), args.foot_contact, args.cuda_stream)
     results = {"device": device_name(device), "date": time.strftime("%Y-%m-%d"), "command": " ".join(sys.argv), "runs": []}
     if caps:
         return _main_sweep(args, caps, device, results)
@@ -76,8 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         # fails, torch's CUDA generator can stay unusable for the rest of the process
         last = (terrain, n) == sizes[-1]
         r = bench_one(n, device, args.steps, args.iterations, terrain, args.algo, args.profile,
-                      captured=args.captured if last else "none", non_colliding=args.non_colliding,
-                      foot_contact=args.foot_contact)
+                      captured=args.captured if last else "none", variant=args.variant)
         results["runs"].append(r)
         print(json.dumps(r), flush=True)
         _write_json(args.json, results)  # after every size, so that a run cut short keeps what it measured
@@ -113,14 +116,9 @@ def _main_sweep(args, caps: list[tuple[int, ...]], device: str, results: dict) -
     results["solver_sweep"] = []
     for terrain in args.terrain:
         for n in args.num_envs:
-            results["solver_sweep"] += solver_sweep(n, device, args.steps, terrain, caps, args.algo,
-                                                    args.non_colliding, args.foot_contact)
+            results["solver_sweep"] += solver_sweep(n, device, args.steps, terrain, caps, args.algo, args.variant)
             _write_json(args.json, results)
-    print(f"Device: {results['device']} ({results['date']})\n")
-    if args.non_colliding:
-        print(f"Not colliding: {', '.join(args.non_colliding)}\n")
-    if args.foot_contact != "prism":
-        print(f"Foot contact: {args.foot_contact}\n")
+    print("\n".join([f"Device: {results['device']} ({results['date']})", "", *_variant_lines(results["solver_sweep"])]))
     print("| terrain | envs | iterations | ls_iterations | ccd_iterations | physics env-steps/s "
           "| solver iterations mean / max | worlds at cap | contacts per world |")
     print("|" + "---|" * 9)
@@ -131,16 +129,25 @@ def _main_sweep(args, caps: list[tuple[int, ...]], device: str, results: dict) -
     return 0
 
 
+def _variant_lines(rows: list[dict]) -> list[str]:
+    """One line (and a blank) per env option the rows changed from the training default."""
+    lines = []
+    excluded = sorted({g for r in rows for g in r.get("non_colliding", [])})
+    if excluded:
+        lines += [f"Not colliding: {', '.join(excluded)}", ""]
+    feet = sorted({r.get("foot_contact", "prism") for r in rows} - {"prism"})
+    if feet:
+        lines += [f"Foot contact: {', '.join(feet)}", ""]
+    streams = sorted({r.get("cuda_stream", "blocking") for r in rows} - {"blocking"})
+    if streams:
+        lines += [f"CUDA stream: {', '.join(streams)}", ""]
+    return lines
+
+
 def format_table(results: dict) -> str:
     head = ("| terrain | envs | physics | env (graph) | env (eager) | env overhead | rollout | rollout (graph policy) | "
             "train | collect s/it | learn s/it | learn s/it (graph) | peak GPU GiB |")
-    lines = [f"Device: {results['device']} ({results['date']})", ""]
-    excluded = sorted({g for r in results["runs"] for g in r.get("non_colliding", [])})
-    if excluded:
-        lines += [f"Not colliding: {', '.join(excluded)}", ""]
-    feet = sorted({r.get("foot_contact", "prism") for r in results["runs"]} - {"prism"})
-    if feet:
-        lines += [f"Foot contact: {', '.join(feet)}", ""]
+    lines = [f"Device: {results['device']} ({results['date']})", "", *_variant_lines(results["runs"])]
     lines += [head, "|" + "---|" * 13]
     for r in results["runs"]:
         captured = r.get("rollout_steps_per_s_captured_policy")

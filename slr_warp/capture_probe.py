@@ -27,6 +27,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from slr_warp.cli.checks import number_problems, output_file_problems
+from slr_warp.envs.config import CUDA_STREAMS
 from slr_warp.runners.config import ALGORITHMS, train_config
 from slr_warp.terrains.config import spec_problem
 
@@ -101,6 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--num-envs", type=int, default=1024)
     p.add_argument("--terrain", default="plane")
     p.add_argument("--algo", default="slr", choices=sorted(ALGORITHMS))
+    p.add_argument("--cuda-stream", default="blocking", choices=CUDA_STREAMS,
+                   help="the stream Warp and torch share (env.cuda_stream)")
     p.add_argument("--json", default=None, help="write the results here")
     args = p.parse_args(argv)
     problems = number_problems({"--num-envs": (args.num_envs, ">=1")})
@@ -127,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     if not device.startswith("cuda"):
         p.error(NEEDS_CUDA)
     cfg = train_config(args.algo, num_envs=args.num_envs, terrain=args.terrain)
+    cfg.env.cuda_stream = args.cuda_stream
     try:
         env = make_env(cfg, device)
     except TerrainSpecError as exc:
@@ -134,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     runner = OnPolicyRunner(env, cfg, log_dir="/tmp/slr_capture_probe")
     torch_device = env.obs_t.device
     out = {"device": torch.cuda.get_device_name(torch_device), "torch": torch.__version__, "warp": wp.__version__,
-           "parts": {}}
+           "cuda_stream": args.cuda_stream, "parts": {}}
     for part in probe_parts(runner):
         out["parts"][part[0]] = result = capture_part(part, torch_device)
         print(f"{part[0]:24s} {result}", flush=True)

@@ -13,6 +13,7 @@ import contextlib
 import platform
 import sys
 import time
+from dataclasses import dataclass
 
 import torch
 import warp as wp
@@ -41,13 +42,33 @@ def _rate(fn, steps: int, num_envs: int, device: str) -> float:
     return steps * num_envs / (time.perf_counter() - t0)
 
 
-def _landed_env(num_envs: int, device: str, terrain: str, algo: str, non_colliding=(), foot_contact: str = "prism"):
+@dataclass(frozen=True)
+class EnvVariant:
+    """The env options a benchmark command changes from the training defaults, for every figure
+    it takes: ``non_colliding`` leg geoms taken out of collision (``EnvConfig.non_colliding_geoms``),
+    ``foot_contact`` (``SolverConfig.foot_contact``), ``cuda_stream`` (``EnvConfig.cuda_stream``)."""
+
+    non_colliding: tuple[str, ...] = ()
+    foot_contact: str = "prism"
+    cuda_stream: str = "blocking"
+
+    def apply(self, env_cfg) -> None:
+        """Set the options on ``env_cfg`` (an :class:`EnvConfig`), in place."""
+        env_cfg.non_colliding_geoms = tuple(self.non_colliding)
+        env_cfg.solver.foot_contact = self.foot_contact
+        env_cfg.cuda_stream = self.cuda_stream
+
+    def row(self) -> dict:
+        """The options as the fields of a JSON row."""
+        return {"non_colliding": list(self.non_colliding), "foot_contact": self.foot_contact,
+                "cuda_stream": self.cuda_stream}
+
+
+def _landed_env(num_envs: int, device: str, terrain: str, algo: str, variant: EnvVariant = EnvVariant()):
     """(cfg, env, zero actions) after 50 zero-action steps, so that every timing sees robots
-    standing on the ground with the same contact load. ``non_colliding``: leg geoms taken out of
-    collision (``EnvConfig.non_colliding_geoms``); ``foot_contact``: ``SolverConfig.foot_contact``."""
+    standing on the ground with the same contact load; ``variant``'s options are applied."""
     cfg = train_config(algo, num_envs=num_envs, terrain=terrain)
-    cfg.env.non_colliding_geoms = tuple(non_colliding)
-    cfg.env.solver.foot_contact = foot_contact
+    variant.apply(cfg.env)
     env = make_env(cfg, device)
     zeros = torch.zeros(num_envs, env.num_actions, device=env.obs_t.device)
     for _ in range(50):
@@ -82,16 +103,15 @@ def _show(out: dict, key: str, value) -> None:
 
 
 def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: str, algo: str,
-              profile: bool = False, captured: str = "both", non_colliding=(), foot_contact: str = "prism") -> dict:
+              profile: bool = False, captured: str = "both", variant: EnvVariant = EnvVariant()) -> dict:
     """Every figure of one (terrain, env count); ``captured`` picks the CUDA-graph timings to add
-    on CUDA: "policy", "update", "both" (policy first) or "none"; ``non_colliding`` and
-    ``foot_contact`` as in :func:`_landed_env`."""
+    on CUDA: "policy", "update", "both" (policy first) or "none"; ``variant``: the env options
+    changed for every figure (:class:`EnvVariant`)."""
     if captured not in CAPTURED_CHOICES:
         raise ValueError(f"captured={captured!r}: use one of {', '.join(CAPTURED_CHOICES)}")
     t0 = time.perf_counter()
-    cfg, env, zeros = _landed_env(num_envs, device, terrain, algo, non_colliding, foot_contact)
-    out = {"num_envs": num_envs, "terrain": terrain, "algo": algo, "non_colliding": list(non_colliding),
-           "foot_contact": foot_contact}
+    cfg, env, zeros = _landed_env(num_envs, device, terrain, algo, variant)
+    out = {"num_envs": num_envs, "terrain": terrain, "algo": algo, **variant.row()}
     _record(out, "setup_s", time.perf_counter() - t0)  # building, kernel compilation, landing
     _record(out, "physics_steps_per_s", _physics_rate(env, steps))
     _record(out, "env_steps_per_s_graph", _rate(lambda: env.step(zeros), steps, num_envs, device))
@@ -176,7 +196,7 @@ def _captured_rollout(runner, steps: int, num_envs: int, device: str) -> dict:
 
 def solver_sweep(num_envs: int, device: str, steps: int, terrain: str,
                  settings: list[tuple[int, int] | tuple[int, int, int]], algo: str = "slr",
-                 non_colliding=(), foot_contact: str = "prism") -> list[dict]:
+                 variant: EnvVariant = EnvVariant()) -> list[dict]:
     """Physics-only rate for each (iterations, ls_iterations[, ccd_iterations]) cap of MuJoCo-Warp.
 
     One env is built; for every setting the solver's options are changed in place and the
@@ -185,9 +205,9 @@ def solver_sweep(num_envs: int, device: str, steps: int, terrain: str,
     worlds that stopped at the cap (whether a lower cap leaves the solution unconverged) and the
     contacts of the last substep. The third value caps the narrowphase's GJK / EPA iterations
     (MuJoCo's ``ccd_iterations``, 35 by default), which the heightfield pairs run per prism.
-    ``non_colliding`` and ``foot_contact`` as in :func:`_landed_env`.
+    ``variant``: the env options changed (:class:`EnvVariant`).
     """
-    _, env, _ = _landed_env(num_envs, device, terrain, algo, non_colliding, foot_contact)
+    _, env, _ = _landed_env(num_envs, device, terrain, algo, variant)
     opt = env.solver.mjw_model.opt
     default = (opt.iterations, opt.ls_iterations, opt.ccd_iterations)
     out = []
@@ -199,8 +219,7 @@ def solver_sweep(num_envs: int, device: str, steps: int, terrain: str,
             rate = _physics_rate(env, steps)
             niter = env.solver.mjw_data.solver_niter.numpy()
             out.append({
-                "num_envs": num_envs, "terrain": terrain, "non_colliding": list(non_colliding),
-                "foot_contact": foot_contact, "iterations": iterations,
+                "num_envs": num_envs, "terrain": terrain, **variant.row(), "iterations": iterations,
                 "ls_iterations": ls_iterations, "ccd_iterations": ccd, "physics_steps_per_s": rate,
                 "solver_niter_mean": float(niter.mean()), "solver_niter_max": int(niter.max()),
                 "share_at_cap": float((niter >= iterations).mean()),

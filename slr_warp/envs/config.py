@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
 from dataclasses import dataclass, field
+from typing import Literal
 
 from slr_warp.envs.reward_config import RewardConfig, paper_rewards
 from slr_warp.robots import go2
@@ -232,6 +234,10 @@ class SolverConfig:
     foot_contact: str = "prism"
 
 
+CudaStream = Literal["blocking", "non_blocking"]
+CUDA_STREAMS: tuple[str, ...] = typing.get_args(CudaStream)
+
+
 @dataclass
 class EnvConfig:
     """Go2 environment: N worlds, 50 Hz policy, 200 Hz physics."""
@@ -250,6 +256,10 @@ class EnvConfig:
     hip_action_scale: float = 1.0
     action_filter: float = 0.0
     use_cuda_graph: bool = True
+    # The CUDA stream that Warp and torch share (see slr_warp/envs/device.py): "blocking" = Warp's
+    # own stream (it synchronises with the legacy default stream), "non_blocking" = a stream made
+    # by torch, which does not. No effect on CPU.
+    cuda_stream: CudaStream = "blocking"
     # Privileged terrain height scan around the base (17 x 11 points) for baselines' critics.
     height_scan: bool = False
     # Leg geoms that collide with nothing (groups "hips", "thighs", "calves" or geom names of
@@ -337,6 +347,8 @@ def validate(cfg: EnvConfig) -> None:
         go2.leg_geoms(cfg.non_colliding_geoms)
     except ValueError as exc:
         raise ValueError(f"non_colliding_geoms: {exc}") from None
+    if cfg.cuda_stream not in CUDA_STREAMS:
+        raise ValueError(f"cuda_stream must be one of {', '.join(CUDA_STREAMS)}, got {cfg.cuda_stream!r}")
     if cfg.solver.foot_contact not in FOOT_CONTACTS:
         raise ValueError(f"solver.foot_contact must be one of {', '.join(FOOT_CONTACTS)}, got {cfg.solver.foot_contact!r}")
     if not cfg.solver.contact_depth_limit >= 0.0:

@@ -50,15 +50,37 @@ def hide_warp_messages() -> None:
     wp.config.log_level = logging.WARNING
 
 
-def share_stream_with_torch(device: str) -> None:
-    """Make torch's current stream on ``device`` the same as Warp's stream.
+_WARP_STREAMS: dict = {}
+"""device -> Warp's own stream, kept when another stream is made current."""
+_NON_BLOCKING: dict = {}
+"""device -> the non-blocking torch stream shared with Warp (one per device and process)."""
 
-    Warp kernels, the captured step graph and torch ops then run in order on one stream, with no
-    synchronisation needed at the boundary (and no host sync). Warp's stream is not the legacy
-    default stream, so graphs can be captured on it. No-op on CPU.
+
+def share_stream_with_torch(device: str, kind: str = "blocking") -> None:
+    """Make Warp and torch use one stream on ``device``, so that Warp kernels, the captured step
+    graph and torch ops run in order, with no synchronisation at the boundary (and no host sync).
+
+    ``kind`` "blocking": Warp's own stream (created blocking: it waits for work on the legacy
+    default stream, and such work waits for it). "non_blocking": a stream that torch creates,
+    which has no such implicit ordering, so work that some library puts on the legacy default
+    stream can neither wait for it nor break a CUDA graph capture on it. Neither is the legacy
+    default stream, so graphs can be captured on both. Switching waits for the work queued on the
+    previous stream. No-op on CPU.
     """
+    if kind not in ("blocking", "non_blocking"):
+        raise ValueError(f"unknown CUDA stream kind {kind!r}: use 'blocking' or 'non_blocking'")
     if not device.startswith("cuda"):
         return
     import torch
 
-    torch.cuda.set_stream(wp.stream_to_torch(wp.get_stream(device)))
+    warp_own = _WARP_STREAMS.setdefault(device, wp.get_stream(device))
+    if kind == "blocking":
+        stream = warp_own
+    else:
+        if device not in _NON_BLOCKING:
+            _NON_BLOCKING[device] = wp.stream_from_torch(torch.cuda.Stream(device=device))
+        stream = _NON_BLOCKING[device]
+    if wp.get_stream(device) is not stream:
+        wp.synchronize_device(device)
+        wp.set_stream(stream, device=device)
+    torch.cuda.set_stream(wp.stream_to_torch(stream))

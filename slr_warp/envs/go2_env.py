@@ -77,7 +77,7 @@ class Go2Env:
         self.cfg = cfg
         self.device = resolve_device(device)
         wp.init()
-        share_stream_with_torch(self.device)
+        share_stream_with_torch(self.device, cfg.cuda_stream)
         self.num_envs = cfg.num_envs
         self.num_obs = OBS_DIM
         self.num_actions = ACTION_DIM

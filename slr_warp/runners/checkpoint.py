@@ -70,7 +70,7 @@ def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]
 
 # Keys that may differ between a checkpoint's run and the run that resumes it.
 RESUMABLE_CHANGES = ("runner.max_iterations", "runner.save_interval", "runner.capture_policy", "runner.capture_update",
-                     "runner.random_episode_start")
+                     "runner.random_episode_start", "env.cuda_stream")
 
 
 def check_compatible(checkpoint: dict[str, Any], cfg) -> None:
