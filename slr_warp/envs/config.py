@@ -258,7 +258,9 @@ class EnvConfig:
     use_cuda_graph: bool = True
     # The CUDA stream that Warp and torch share (see slr_warp/envs/device.py): "blocking" = Warp's
     # own stream (it synchronises with the legacy default stream), "non_blocking" = a stream made
-    # by torch, which does not. No effect on CPU.
+    # by torch, which does not. Warp frees an array's memory on the legacy default stream, so on
+    # the non-blocking stream an array must outlive the queued work that reads it (the env keeps
+    # its arrays for its lifetime). No effect on CPU.
     cuda_stream: CudaStream = "blocking"
     # Privileged terrain height scan around the base (17 x 11 points) for baselines' critics.
     height_scan: bool = False
