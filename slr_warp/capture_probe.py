@@ -9,7 +9,10 @@ assembly, the actor, the critic, Gaussian sampling, ``policy.act`` with gradient
 inference mode, the runner's whole policy step, that step once more in the relaxed capture mode
 (which allows the CUDA calls the default mode forbids during a capture, so a pass there and a
 failure before points at such a call rather than at an op), and once more recorded on torch's
-own capture stream instead of the env's (a pass there points at the env's stream). Each part is
+own capture stream instead of the env's (a pass there points at the env's stream). With
+``--cuda-stream non_blocking`` the env and torch share a non-blocking stream instead of Warp's
+blocking one (``env.cuda_stream``): a pass there and a failure on the default stream points at
+work on the legacy default stream during the capture. Each part is
 run eagerly three times first (lazy initialisation), then captured and replayed once. The parts
 that draw random numbers come after the others: a failed capture can leave torch's CUDA
 generator unusable.
