@@ -1,4 +1,4 @@
-"""Foot-sphere contacts with the terrain heightfield as a surface, one contact per foot.
+"""Foot-sphere contacts with the terrain heightfield as a surface, one or two contacts per foot.
 
 MuJoCo-Warp collides a geom with a heightfield by running GJK/EPA against each triangular prism
 under the geom and keeps up to four of the prisms' contacts. A foot sphere (2.2 cm) near a cell
@@ -7,12 +7,18 @@ heightfield GJK runs of a walking Go2) and gets one contact per prism, some with
 10-25 degrees where the sphere pokes through a prism's vertical side wall.
 
 Here the heightfield is the surface it samples, two triangles per cell split along the same
-diagonal as MuJoCo's prisms (from sample (c, r) to (c + 1, r + 1)), and a foot gets one contact:
+diagonal as MuJoCo's prisms (from sample (c, r) to (c + 1, r + 1)), and a foot gets one contact,
+two in a concave crease:
 
 - centre above the surface: the closest point ``p`` of the surface to the centre ``q``; distance
   |q - p| - radius, normal (q - p) / |q - p| (from the terrain to the foot);
 - centre below the surface (a penetration deeper than the radius): the face of the triangle under
-  the centre; distance (q - a) . n - radius < -radius, normal the face normal n.
+  the centre; distance (q - a) . n - radius < -radius, normal the face normal n;
+- a concave crease (the foot of a stair riser, a valley): with the centre above the surface, the
+  nearest point ``p2`` of the triangles whose closest point lies in front of the first contact's
+  tangent plane ((p2 - p) . n > 0) and whose normal turns more than ``CREASE_COS`` from it gives a
+  second contact the same way. On a plane or a convex ridge no such point exists (the other
+  triangles' closest points lie in or behind the tangent plane), so there the foot keeps one.
 
 A centre outside the field's xy extent gets no contact (MuJoCo-Warp's edge prisms would still
 touch a sphere overhanging the border by up to its radius); the terrain's flat border keeps
@@ -32,6 +38,10 @@ from mujoco_warp._src.types import vec5
 
 MIN_NORM = 1.0e-9
 """Below this |q - p| [m] the centre lies on the surface and the face normal is used."""
+CREASE_COS = 0.985
+"""A second contact's normal turns from the first's by more than ~10 degrees (cos < this)."""
+IN_FRONT = 1.0e-6
+"""A second contact's surface point lies this far [m] in front of the first's tangent plane."""
 
 
 @wp.func
@@ -140,6 +150,60 @@ def sphere_hfield_contact(q: wp.vec3, radius: float, reach: float, data: wp.arra
     return True, gap - radius, normal, best_p
 
 
+@wp.func
+def _crease_candidate(q: wp.vec3, p: wp.vec3, first: wp.vec3, first_normal: wp.vec3, best: float):
+    """|q - p|^2 if surface point ``p`` qualifies as the second contact and is nearer than ``best``,
+    else ``best``."""
+    d = wp.length_sq(q - p)
+    if d >= best or wp.dot(p - first, first_normal) <= IN_FRONT:
+        return best
+    n = q - p
+    if d <= MIN_NORM * MIN_NORM or wp.dot(n, first_normal) >= CREASE_COS * wp.sqrt(d):
+        return best
+    return d
+
+
+@wp.func
+def sphere_hfield_crease_contact(q: wp.vec3, radius: float, reach: float, first: wp.vec3, first_normal: wp.vec3,
+                                 data: wp.array[float], adr: int, nrow: int, ncol: int, size: wp.vec4):
+    """The second contact of a sphere (centre ``q`` above the surface, heightfield frame [m]) in a
+    concave crease, given the first contact's surface point ``first`` and normal: the nearest
+    closest point of the triangles within ``radius + reach`` that lies in front of the first
+    contact's tangent plane with a normal turned more than ``CREASE_COS`` from it.
+
+    Returns (found, distance [m], normal, surface point) as :func:`sphere_hfield_contact`.
+    """
+    dx = 2.0 * size[0] / float(ncol - 1)
+    dy = 2.0 * size[1] / float(nrow - 1)
+    r_reach = radius + reach
+    c0 = wp.max(0, int(wp.floor((q[0] - r_reach + size[0]) / dx)))
+    c1 = wp.min(ncol - 2, int(wp.floor((q[0] + r_reach + size[0]) / dx)))
+    r0 = wp.max(0, int(wp.floor((q[1] - r_reach + size[1]) / dy)))
+    r1 = wp.min(nrow - 2, int(wp.floor((q[1] + r_reach + size[1]) / dy)))
+    best = float(1.0e30)
+    best_p = q
+    for r in range(r0, r1 + 1):
+        for c in range(c0, c1 + 1):
+            v00 = hfield_vertex(data, adr, ncol, c, r, dx, dy, size)
+            v11 = hfield_vertex(data, adr, ncol, c + 1, r + 1, dx, dy, size)
+            v01 = hfield_vertex(data, adr, ncol, c, r + 1, dx, dy, size)
+            v10 = hfield_vertex(data, adr, ncol, c + 1, r, dx, dy, size)
+            p1 = closest_point_on_triangle(q, v01, v00, v11)
+            d1 = _crease_candidate(q, p1, first, first_normal, best)
+            if d1 < best:
+                best = d1
+                best_p = p1
+            p2 = closest_point_on_triangle(q, v00, v11, v10)
+            d2 = _crease_candidate(q, p2, first, first_normal, best)
+            if d2 < best:
+                best = d2
+                best_p = p2
+    if best >= 1.0e30:
+        return False, 0.0, first_normal, q
+    gap = wp.sqrt(best)
+    return True, gap - radius, (q - best_p) / gap, best_p
+
+
 @wp.kernel
 def foot_hfield_contact_kernel(
     hfield_geom: int,
@@ -190,7 +254,8 @@ def foot_hfield_contact_kernel(
     nacon: wp.array[int],
 ):
     """Append the contact of foot sphere ``foot_geom[k]`` of world ``w`` with heightfield geom
-    ``hfield_geom`` to MuJoCo-Warp's contact arrays (launch dim (nworld, len(foot_geom))).
+    ``hfield_geom`` (and its second contact in a concave crease) to MuJoCo-Warp's contact arrays
+    (launch dim (nworld, len(foot_geom))).
 
     Model arrays are MuJoCo-Warp's (``m.geom_*``, ``m.hfield_*``, ``m.pair_*``), ``geom_xpos`` (nworld,
     ngeom) [m] and ``geom_xmat`` (nworld, ngeom) are ``d.geom_xpos`` / ``d.geom_xmat`` after the
@@ -215,13 +280,23 @@ def foot_hfield_contact_kernel(
         geom_condim, geom_priority, geom_solmix, geom_solref, geom_solimp, geom_friction, geom_adhesion,
         pair_dim, pair_solref, pair_solreffriction, pair_solimp, pair_adhesion, pair_friction, geoms, -1, w,
     )
-    normal_world = hf_mat @ normal
-    # midway between the surface point and the sphere's deepest point, as MuJoCo places contacts
-    pos_local = 0.5 * (surface + q - normal * radius)
-    write_contact(
-        naconmax, 0, dist, hf_mat @ pos_local + hf_pos, make_frame(normal_world), margin, gap, condim,
-        friction, solref, solreffriction, solimp, adhesion, geoms, wp.vec2i(-1, -1), w,
-        contact_dist, contact_pos, contact_frame, contact_includemargin, contact_friction, contact_solref,
-        contact_solreffriction, contact_solimp, contact_dim, contact_geom, contact_efc_address,
-        contact_worldid, contact_type, contact_geomcollisionid, contact_adhesion, nacon,
-    )
+    for i in range(2):
+        if i == 1:
+            if dist <= -radius:  # the centre lies below the surface: the face contact alone
+                return
+            found, dist, normal, surface = sphere_hfield_crease_contact(
+                q, radius, margin + gap, surface, normal, hfield_data, hfield_adr[hf], hfield_nrow[hf],
+                hfield_ncol[hf], hfield_size[hf],
+            )
+            if not found or dist >= margin + gap:
+                return
+        normal_world = hf_mat @ normal
+        # midway between the surface point and the sphere's deepest point, as MuJoCo places contacts
+        pos_local = 0.5 * (surface + q - normal * radius)
+        write_contact(
+            naconmax, 0, dist, hf_mat @ pos_local + hf_pos, make_frame(normal_world), margin, gap, condim,
+            friction, solref, solreffriction, solimp, adhesion, geoms, wp.vec2i(-1, -1), w,
+            contact_dist, contact_pos, contact_frame, contact_includemargin, contact_friction, contact_solref,
+            contact_solreffriction, contact_solimp, contact_dim, contact_geom, contact_efc_address,
+            contact_worldid, contact_type, contact_geomcollisionid, contact_adhesion, nacon,
+        )

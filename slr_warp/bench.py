@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
                    "names of assets/go2/go2.xml (default: every geom collides)")
     p.add_argument("--foot-contact", choices=FOOT_CONTACTS, default="prism",
                    help="how the feet collide with a heightfield (env.solver.foot_contact): MuJoCo-Warp's prisms "
-                   "or one surface contact per foot")
+                   "or one surface contact per foot (two in a concave crease)")
     p.add_argument("--cuda-stream", choices=CUDA_STREAMS, default="blocking",
                    help="the CUDA stream Warp and torch share (env.cuda_stream): Warp's own, blocking stream or a "
                    "non-blocking stream made by torch")

@@ -11,7 +11,11 @@ import warp as wp
 
 from slr_warp.envs.config import go2_eval_env
 from slr_warp.envs.factory import make_env
-from slr_warp.kernels.foot_contact import closest_point_on_triangle, sphere_hfield_contact
+from slr_warp.kernels.foot_contact import (
+    closest_point_on_triangle,
+    sphere_hfield_contact,
+    sphere_hfield_crease_contact,
+)
 from slr_warp.runners.config import train_config
 
 
@@ -29,6 +33,20 @@ def _sphere_kernel(q: wp.array[wp.vec3], radius: float, reach: float, data: wp.a
     found[i] = int(f)
     dist[i] = d
     normal[i] = n
+
+
+@wp.kernel
+def _crease_kernel(q: wp.array[wp.vec3], radius: float, data: wp.array[float], nrow: int, ncol: int, size: wp.vec4,
+                   found: wp.array2d[int], dist: wp.array2d[float], normal: wp.array2d[wp.vec3]):
+    i = wp.tid()
+    f, d, n, p = sphere_hfield_contact(q[i], radius, 0.0, data, 0, nrow, ncol, size)
+    found[i, 0] = int(f)
+    dist[i, 0] = d
+    normal[i, 0] = n
+    f2, d2, n2, _ = sphere_hfield_crease_contact(q[i], radius, 0.0, p, n, data, 0, nrow, ncol, size)
+    found[i, 1] = int(f2)
+    dist[i, 1] = d2
+    normal[i, 1] = n2
 
 
 def _segment_closest(p, a, b):
@@ -197,6 +215,42 @@ def test_inside_a_triangle_mujoco_gives_the_same_contact():
     assert checked >= 15
 
 
+def _crease(profile, q, radius=0.022):
+    """First and crease contacts of spheres ``q`` (M, 3) on a field whose heights vary with the
+    column only: z = profile(column) [m] (9 columns 0.1 m apart, x from -0.4 to 0.4; 5 rows)."""
+    top = 0.2
+    data = np.tile(np.array([profile(c) for c in range(9)], dtype=np.float32) / top, (5, 1))
+    size = wp.vec4(0.4, 0.2, top, 0.1)
+    m = len(q)
+    found, dist, normal = wp.zeros((m, 2), dtype=int), wp.zeros((m, 2), dtype=float), wp.zeros((m, 2), dtype=wp.vec3)
+    wp.launch(_crease_kernel, dim=m, inputs=[wp.array(np.asarray(q, np.float32), dtype=wp.vec3), radius,
+                                              wp.array(data.ravel(), dtype=float), 5, 9, size],
+              outputs=[found, dist, normal])
+    return found.numpy(), dist.numpy(), normal.numpy()
+
+
+def test_a_foot_in_a_concave_crease_gets_a_contact_on_each_face():
+    # a 45-degree valley along y at x = 0: faces z = -x and z = x; the centre 3 mm right of the
+    # valley line, 21.2 mm up, penetrates both planes (hand-worked: distances to the planes
+    # (0.0212 -/+ 0.003) / sqrt 2, minus the 22 mm radius)
+    found, dist, normal = _crease(lambda c: 0.1 * abs(c - 4), [(0.003, 0.01, 0.0212)])
+    r2 = np.sqrt(2.0)
+    assert found[0].tolist() == [1, 1]
+    np.testing.assert_allclose(dist[0], [(0.0212 - 0.003) / r2 - 0.022, (0.0212 + 0.003) / r2 - 0.022], atol=1e-6)
+    np.testing.assert_allclose(normal[0, 0], [-1 / r2, 0.0, 1 / r2], atol=1e-6)  # the nearer face first
+    np.testing.assert_allclose(normal[0, 1], [1 / r2, 0.0, 1 / r2], atol=1e-6)
+
+
+def test_on_a_plane_or_a_ridge_a_foot_keeps_one_contact():
+    # level field, a slope and the top of a 45-degree ridge: no surface point lies in front of the
+    # first contact's tangent plane, so there is no second contact
+    cases = [(lambda c: 0.1, (0.013, 0.01, 0.115)), (lambda c: 0.05 * c, (0.013, 0.01, 0.215)),
+             (lambda c: 0.4 - 0.1 * abs(c - 4), (0.003, 0.01, 0.415))]
+    for profile, q in cases:
+        found, dist, _ = _crease(profile, [q])
+        assert found[0].tolist() == [1, 0] and dist[0, 0] < 0.0
+
+
 def _standing_env(terrain: str, foot_contact: str):
     cfg = train_config("slr", num_envs=4, seed=5, terrain=terrain)
     env_cfg = go2_eval_env(cfg.env)
@@ -246,7 +300,8 @@ def test_surface_contacts_replace_the_prism_ones_on_rough_terrain():
         surface.step(zeros)
     geom, world, dist, frame = _foot_contacts(surface)
     assert len(world) > 0
-    assert len(set(zip(world.tolist(), geom[:, 1].tolist()))) == len(world)  # at most one per foot
+    per_foot = np.unique(np.stack([world, geom[:, 1]], axis=1), axis=0, return_counts=True)[1]
+    assert per_foot.max() <= 2  # one, or two in a concave crease
     assert (frame[:, 0, 2] > 0.5).all()  # normals point out of the terrain
     assert np.isfinite(surface.state_0.joint_q.numpy()).all()
     # the other robot geoms still collide through MuJoCo-Warp: the pair list lost only the feet

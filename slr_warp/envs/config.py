@@ -229,7 +229,8 @@ class SolverConfig:
     contact_depth_limit: float = 1.0
     # How the foot spheres collide with a heightfield terrain (see kernels/foot_contact.py):
     # "prism" = MuJoCo-Warp's own collision (GJK/EPA per terrain prism, up to 4 contacts per foot),
-    # "surface" = one contact per foot with the triangulated surface, from this project's kernel.
+    # "surface" = one contact per foot with the triangulated surface (two in a concave crease),
+    # from this project's kernel.
     # No effect on a plane.
     foot_contact: str = "prism"
 

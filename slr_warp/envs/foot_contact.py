@@ -2,9 +2,9 @@
 
 See ``kernels/foot_contact.py`` for the contact. :class:`FootSurfaceContact` takes the
 (heightfield, foot) geom pairs out of MuJoCo-Warp's broadphase list, so its narrowphase never
-runs GJK/EPA for a foot on the heightfield, and adds one contact per foot as a collision hook
-(:mod:`slr_warp.envs.collision_hooks`), before the depth clamp. The other robot geoms still
-collide through MuJoCo-Warp.
+runs GJK/EPA for a foot on the heightfield, and adds one contact per foot (two in a concave
+crease) as a collision hook (:mod:`slr_warp.envs.collision_hooks`), before the depth clamp. The
+other robot geoms still collide through MuJoCo-Warp.
 """
 
 from __future__ import annotations
@@ -49,7 +49,8 @@ def _remove_pairs(mjw_model, hfield_geom: int, foot_geoms: list[int], device: st
 
 class FootSurfaceContact:
     """Collide the foot spheres ``foot_geoms`` (MuJoCo geom ids) of ``solver`` (a
-    ``newton.solvers.SolverMuJoCo``) with its heightfield as a surface, one contact per foot.
+    ``newton.solvers.SolverMuJoCo``) with its heightfield as a surface, one contact per foot (two
+    in a concave crease).
 
     Raises ValueError when the model has no heightfield geom, more than one, a foot that is not
     a sphere or does not collide with the heightfield, or MuJoCo's sleeping is on (its second,
