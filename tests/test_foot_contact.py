@@ -378,3 +378,24 @@ def test_feet_that_are_not_spheres_or_do_not_touch_the_terrain_are_refused():
     feet = geom_foot_ids(env.solver, env.layout)
     with pytest.raises(ValueError, match="do not collide with the heightfield"):  # their pairs are gone already
         FootSurfaceContact(env.solver, feet, "cpu")
+
+
+def test_in_the_env_a_foot_in_a_crease_gets_two_contacts_with_turned_normals():
+    cfg = train_config("slr", num_envs=16, seed=5, terrain="rough")
+    env_cfg = go2_eval_env(cfg.env)
+    cfg.env = dataclasses.replace(env_cfg, solver=dataclasses.replace(env_cfg.solver, foot_contact="surface"))
+    env = make_env(cfg, "cpu")
+    env.reset()
+    g = torch.Generator().manual_seed(0)
+    doubled = 0
+    for _ in range(60):
+        env.step(0.5 * torch.randn(16, 12, generator=g))
+        geom, world, frame = _foot_contacts(env, ("geom", "worldid", "frame"))
+        keys = world * 1000 + geom[:, 1]
+        for key in np.unique(keys):
+            normals = frame[keys == key, 0]
+            assert len(normals) <= 2
+            if len(normals) == 2:
+                doubled += 1
+                assert np.dot(normals[0], normals[1]) < 0.985  # a crease, not a duplicate
+    assert doubled > 0
