@@ -87,6 +87,49 @@ def hfield_vertex(data: wp.array[float], adr: int, ncol: int, c: int, r: int, dx
 
 
 @wp.func
+def _keep_nearer(q: wp.vec3, p: wp.vec3, best: float, best_p: wp.vec3, crease: bool, first: wp.vec3,
+                 first_normal: wp.vec3):
+    """(|q - p|^2, p) if surface point ``p`` is nearer to ``q`` than ``best`` (and, with ``crease``,
+    lies in front of the first contact's tangent plane with a normal turned more than
+    ``CREASE_COS`` from ``first_normal``), else (best, best_p)."""
+    d = wp.length_sq(q - p)
+    if d >= best:
+        return best, best_p
+    if crease:
+        if wp.dot(p - first, first_normal) <= IN_FRONT:
+            return best, best_p
+        if d <= MIN_NORM * MIN_NORM or wp.dot(q - p, first_normal) >= CREASE_COS * wp.sqrt(d):
+            return best, best_p
+    return d, p
+
+
+@wp.func
+def _nearest_surface_point(q: wp.vec3, r_reach: float, crease: bool, first: wp.vec3, first_normal: wp.vec3,
+                           data: wp.array[float], adr: int, nrow: int, ncol: int, dx: float, dy: float,
+                           size: wp.vec4):
+    """(|q - p|^2, p) for the nearest closest point p of the triangles of the cells within
+    ``r_reach`` [m] of ``q`` in xy (heightfield frame), filtered as :func:`_keep_nearer`;
+    (1e30, q) when none qualifies."""
+    c0 = wp.max(0, int(wp.floor((q[0] - r_reach + size[0]) / dx)))
+    c1 = wp.min(ncol - 2, int(wp.floor((q[0] + r_reach + size[0]) / dx)))
+    r0 = wp.max(0, int(wp.floor((q[1] - r_reach + size[1]) / dy)))
+    r1 = wp.min(nrow - 2, int(wp.floor((q[1] + r_reach + size[1]) / dy)))
+    best = float(1.0e30)
+    best_p = q
+    for r in range(r0, r1 + 1):
+        for c in range(c0, c1 + 1):
+            v00 = hfield_vertex(data, adr, ncol, c, r, dx, dy, size)
+            v11 = hfield_vertex(data, adr, ncol, c + 1, r + 1, dx, dy, size)
+            v01 = hfield_vertex(data, adr, ncol, c, r + 1, dx, dy, size)
+            v10 = hfield_vertex(data, adr, ncol, c + 1, r, dx, dy, size)
+            best, best_p = _keep_nearer(q, closest_point_on_triangle(q, v01, v00, v11), best, best_p, crease,
+                                        first, first_normal)
+            best, best_p = _keep_nearer(q, closest_point_on_triangle(q, v00, v11, v10), best, best_p, crease,
+                                        first, first_normal)
+    return best, best_p
+
+
+@wp.func
 def sphere_hfield_contact(q: wp.vec3, radius: float, reach: float, data: wp.array[float], adr: int,
                           nrow: int, ncol: int, size: wp.vec4):
     """Contact of a sphere (centre ``q`` in the heightfield's frame [m], ``radius`` [m]) with the
@@ -120,47 +163,12 @@ def sphere_hfield_contact(q: wp.vec3, radius: float, reach: float, data: wp.arra
     if below < 0.0:
         return True, below - radius, face, q - face * below
     # centre above the surface: nearest point over the triangles in reach
-    r_reach = radius + reach
-    c0 = wp.max(0, int(wp.floor((q[0] - r_reach + size[0]) / dx)))
-    c1 = wp.min(ncol - 2, int(wp.floor((q[0] + r_reach + size[0]) / dx)))
-    r0 = wp.max(0, int(wp.floor((q[1] - r_reach + size[1]) / dy)))
-    r1 = wp.min(nrow - 2, int(wp.floor((q[1] + r_reach + size[1]) / dy)))
-    best = float(1.0e30)
-    best_p = q
-    for r in range(r0, r1 + 1):
-        for c in range(c0, c1 + 1):
-            v00 = hfield_vertex(data, adr, ncol, c, r, dx, dy, size)
-            v11 = hfield_vertex(data, adr, ncol, c + 1, r + 1, dx, dy, size)
-            v01 = hfield_vertex(data, adr, ncol, c, r + 1, dx, dy, size)
-            v10 = hfield_vertex(data, adr, ncol, c + 1, r, dx, dy, size)
-            p1 = closest_point_on_triangle(q, v01, v00, v11)
-            p2 = closest_point_on_triangle(q, v00, v11, v10)
-            d1 = wp.length_sq(q - p1)
-            d2 = wp.length_sq(q - p2)
-            if d1 < best:
-                best = d1
-                best_p = p1
-            if d2 < best:
-                best = d2
-                best_p = p2
+    best, best_p = _nearest_surface_point(q, radius + reach, False, q, no, data, adr, nrow, ncol, dx, dy, size)
     gap = wp.sqrt(best)
     normal = face
     if gap > MIN_NORM:
         normal = (q - best_p) / gap
     return True, gap - radius, normal, best_p
-
-
-@wp.func
-def _crease_candidate(q: wp.vec3, p: wp.vec3, first: wp.vec3, first_normal: wp.vec3, best: float):
-    """|q - p|^2 if surface point ``p`` qualifies as the second contact and is nearer than ``best``,
-    else ``best``."""
-    d = wp.length_sq(q - p)
-    if d >= best or wp.dot(p - first, first_normal) <= IN_FRONT:
-        return best
-    n = q - p
-    if d <= MIN_NORM * MIN_NORM or wp.dot(n, first_normal) >= CREASE_COS * wp.sqrt(d):
-        return best
-    return d
 
 
 @wp.func
@@ -175,29 +183,8 @@ def sphere_hfield_crease_contact(q: wp.vec3, radius: float, reach: float, first:
     """
     dx = 2.0 * size[0] / float(ncol - 1)
     dy = 2.0 * size[1] / float(nrow - 1)
-    r_reach = radius + reach
-    c0 = wp.max(0, int(wp.floor((q[0] - r_reach + size[0]) / dx)))
-    c1 = wp.min(ncol - 2, int(wp.floor((q[0] + r_reach + size[0]) / dx)))
-    r0 = wp.max(0, int(wp.floor((q[1] - r_reach + size[1]) / dy)))
-    r1 = wp.min(nrow - 2, int(wp.floor((q[1] + r_reach + size[1]) / dy)))
-    best = float(1.0e30)
-    best_p = q
-    for r in range(r0, r1 + 1):
-        for c in range(c0, c1 + 1):
-            v00 = hfield_vertex(data, adr, ncol, c, r, dx, dy, size)
-            v11 = hfield_vertex(data, adr, ncol, c + 1, r + 1, dx, dy, size)
-            v01 = hfield_vertex(data, adr, ncol, c, r + 1, dx, dy, size)
-            v10 = hfield_vertex(data, adr, ncol, c + 1, r, dx, dy, size)
-            p1 = closest_point_on_triangle(q, v01, v00, v11)
-            d1 = _crease_candidate(q, p1, first, first_normal, best)
-            if d1 < best:
-                best = d1
-                best_p = p1
-            p2 = closest_point_on_triangle(q, v00, v11, v10)
-            d2 = _crease_candidate(q, p2, first, first_normal, best)
-            if d2 < best:
-                best = d2
-                best_p = p2
+    best, best_p = _nearest_surface_point(q, radius + reach, True, first, first_normal, data, adr, nrow, ncol,
+                                          dx, dy, size)
     if best >= 1.0e30:
         return False, 0.0, first_normal, q
     gap = wp.sqrt(best)
