@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import warp as wp
 
+from slr_warp.envs.config import CUDA_STREAMS
+
 
 class DeviceError(RuntimeError):
     """The requested device cannot be used."""
@@ -67,8 +69,8 @@ def share_stream_with_torch(device: str, kind: str = "blocking") -> None:
     default stream, so graphs can be captured on both. Switching waits for the work queued on the
     previous stream. No-op on CPU.
     """
-    if kind not in ("blocking", "non_blocking"):
-        raise ValueError(f"unknown CUDA stream kind {kind!r}: use 'blocking' or 'non_blocking'")
+    if kind not in CUDA_STREAMS:
+        raise ValueError(f"unknown CUDA stream kind {kind!r}: use one of {', '.join(CUDA_STREAMS)}")
     if not device.startswith("cuda"):
         return
     import torch
