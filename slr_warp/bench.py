@@ -14,7 +14,7 @@ import sys
 import time
 
 from slr_warp.cli.checks import number_problems, output_file_problems
-from slr_warp.envs.config import CUDA_STREAMS, FOOT_CONTACTS
+from slr_warp.envs.config import CUDA_STREAMS, FOOT_CONTACTS, EnvConfig, SolverConfig
 from slr_warp.robots import go2
 from slr_warp.runners.config import ALGORITHMS
 
@@ -39,10 +39,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--non-colliding", nargs="+", default=[], metavar="GEOM",
                    help="leg geoms that collide with nothing in every timing: hips, thighs, calves or geom "
                    "names of assets/go2/go2.xml (default: every geom collides)")
-    p.add_argument("--foot-contact", choices=FOOT_CONTACTS, default="prism",
+    p.add_argument("--foot-contact", choices=FOOT_CONTACTS, default=SolverConfig.foot_contact,
                    help="how the feet collide with a heightfield (env.solver.foot_contact): MuJoCo-Warp's prisms "
                    "or one surface contact per foot (two in a concave crease)")
-    p.add_argument("--cuda-stream", choices=CUDA_STREAMS, default="blocking",
+    p.add_argument("--cuda-stream", choices=CUDA_STREAMS, default=EnvConfig.cuda_stream,
                    help="the CUDA stream Warp and torch share (env.cuda_stream): Warp's own, blocking stream or a "
                    "non-blocking stream made by torch")
     args = p.parse_args(argv)
@@ -135,10 +135,11 @@ def _variant_lines(rows: list[dict]) -> list[str]:
     excluded = sorted({g for r in rows for g in r.get("non_colliding", [])})
     if excluded:
         lines += [f"Not colliding: {', '.join(excluded)}", ""]
-    feet = sorted({r.get("foot_contact", "prism") for r in rows} - {"prism"})
+    default_feet, default_stream = SolverConfig.foot_contact, EnvConfig.cuda_stream
+    feet = sorted({r.get("foot_contact", default_feet) for r in rows} - {default_feet})
     if feet:
         lines += [f"Foot contact: {', '.join(feet)}", ""]
-    streams = sorted({r.get("cuda_stream", "blocking") for r in rows} - {"blocking"})
+    streams = sorted({r.get("cuda_stream", default_stream) for r in rows} - {default_stream})
     if streams:
         lines += [f"CUDA stream: {', '.join(streams)}", ""]
     return lines

@@ -30,7 +30,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from slr_warp.cli.checks import number_problems, output_file_problems
-from slr_warp.envs.config import CUDA_STREAMS
+from slr_warp.envs.config import CUDA_STREAMS, EnvConfig
 from slr_warp.runners.config import ALGORITHMS, train_config
 from slr_warp.terrains.config import spec_problem
 
@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--num-envs", type=int, default=1024)
     p.add_argument("--terrain", default="plane")
     p.add_argument("--algo", default="slr", choices=sorted(ALGORITHMS))
-    p.add_argument("--cuda-stream", default="blocking", choices=CUDA_STREAMS,
+    p.add_argument("--cuda-stream", default=EnvConfig.cuda_stream, choices=CUDA_STREAMS,
                    help="the stream Warp and torch share (env.cuda_stream)")
     p.add_argument("--json", default=None, help="write the results here")
     args = p.parse_args(argv)

@@ -20,6 +20,7 @@ import warp as wp
 
 from slr_warp.algorithms.captured_update import CapturedUpdate
 from slr_warp.bench import CAPTURED_CHOICES
+from slr_warp.envs.config import EnvConfig, SolverConfig
 from slr_warp.envs.factory import make_env
 from slr_warp.runners.captured_act import CapturedAct
 from slr_warp.runners.config import train_config
@@ -49,8 +50,8 @@ class EnvVariant:
     ``foot_contact`` (``SolverConfig.foot_contact``), ``cuda_stream`` (``EnvConfig.cuda_stream``)."""
 
     non_colliding: tuple[str, ...] = ()
-    foot_contact: str = "prism"
-    cuda_stream: str = "blocking"
+    foot_contact: str = SolverConfig.foot_contact
+    cuda_stream: str = EnvConfig.cuda_stream
 
     def apply(self, env_cfg) -> None:
         """Set the options on ``env_cfg`` (an :class:`EnvConfig`), in place."""
