@@ -6,10 +6,11 @@ kernels, Newton's and MuJoCo-Warp's, including the kernels MuJoCo-Warp generates
 model) is loaded, then compiles each of them for the GPU architecture ``--arch`` (90: H100/H200,
 80: A100, 89: L40/RTX 4090, 86: RTX 30xx) with Warp's NVRTC, which needs no GPU or driver.
 
-The compiled files go into Warp's kernel cache (``~/.cache/warp/<warp version>``, or the folder
-that ``WARP_CACHE_PATH`` names), where a GPU run with the same Warp version finds them instead of
-compiling for a minute or two at its first step. ``--cache-dir`` writes them elsewhere, to copy
-into the GPU machine's cache folder. Both of Warp's CUDA formats are written by default: Warp
+The compiled files go into Warp's kernel cache (``~/.cache/warp/<warp version>``, or
+``$WARP_CACHE_PATH/<warp version>``: Warp adds its version to the folder that variable names),
+where a GPU run with the same Warp version finds them instead of compiling for a minute or two at
+its first step. ``--cache-dir`` writes them elsewhere, to copy into that versioned folder on the
+GPU machine. Both of Warp's CUDA formats are written by default: Warp
 loads PTX when the driver is at least as new as its CUDA toolkit and CUBIN otherwise.
 
 Kernels whose code depends on the device (a few tiled MuJoCo-Warp kernels are launched with a
@@ -159,8 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     where = args.cache_dir or wp.config.kernel_cache_dir
     print(f"precompiled {len(loaded_modules(args.only))} Warp modules for sm_{args.arch} ({args.formats}, "
           f"{len(paths)} files) into {where} with warp-lang {wp.__version__}: warm-up {t1 - t0:.0f} s, "
-          f"compilation {time.perf_counter() - t1:.0f} s. A GPU run finds them with the same Warp version "
-          "and kernel cache folder.")
+          f"compilation {time.perf_counter() - t1:.0f} s. A GPU run with the same Warp version finds them in "
+          f"its kernel cache folder (~/.cache/warp/{wp.__version__}, or $WARP_CACHE_PATH/{wp.__version__}).")
     return 0
 
 
