@@ -12,6 +12,7 @@ from slr_warp.envs.config import ObservationConfig
 from slr_warp.evaluation.curves import RunCurves, group_mean_std, parse_run_argument, smooth
 from slr_warp.evaluation.latent import segment_index
 from slr_warp.evaluation.loading import LoadedActor
+from slr_warp.evaluation.metrics import TrackingErrorAccumulator
 from slr_warp.evaluation.play import parse_segment
 from slr_warp.evaluation.terrain_metrics import TrialTracker, edges_passed, highest_step, summarize_trials
 from slr_warp.evaluation.terrain_suite import TrackSpec, build_test_terrain, parse_track
@@ -211,6 +212,25 @@ def test_track_velocity_error_of_a_constant_bias():
     result, _ = track_velocity(env, _actor(), commands, 5, 0)
     assert result.lvte == pytest.approx(0.1 ** 2 + 0.2 ** 2) and result.avte == pytest.approx(0.09)
 
+
+
+def test_standing_still_reference_is_the_command_energy_over_the_same_valid_samples():
+    commands = sample_commands(3, 2, 1.0, seed=5)  # 2 windows x 3 envs
+    hold, settle = 10, 4
+    env = _FakeEnv(3, falls={3: [0], 16: [2]})  # env 0 falls in window 0's settle time, env 2 in window 1
+    standing = TrackingErrorAccumulator(3)
+    track_velocity(env, _actor(), commands, hold, settle, standing)
+    still = standing.result()
+    # by hand: valid steps per (window, env) are settle..hold-1 except after a fall in that window
+    counts = np.array([[6, 6, 6], [6, 6, 6 - 4]], dtype=np.float64)  # env 2 falls at step 6 of window 1
+    counts[0, 0] = 0  # env 0 fell before window 0's measured steps began
+    c = commands.double().numpy()
+    lin = (c[..., 0] ** 2 + c[..., 1] ** 2) * counts
+    ang = c[..., 2] ** 2 * counts
+    assert still.lvte == pytest.approx(lin.sum() / counts.sum())
+    assert still.avte == pytest.approx(ang.sum() / counts.sum())
+    # the policy tracked exactly, so it beats standing still by the whole reference
+    assert still.lvte > 0.05
 
 # ----------------------------------------------------------------------------- curves
 def test_group_mean_std_interpolates_within_each_run():

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from slr_warp.cli.checks import number_problems, unwritable
 from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, validate
-from slr_warp.runners.config import ALGORITHMS, train_config
+from slr_warp.runners.config import ALGORITHMS, TrainConfig, train_config
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -50,13 +50,18 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+class ConfigError(ValueError):
+    """Flags that give no runnable configuration (one line, naming what to change)."""
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    """The run's configuration from parsed ``train_slr.py`` flags: the method's paper defaults,
+    then the presets, the gains, ``--set`` and the loop flags. Raises :class:`ConfigError` for a
+    configuration that cannot run, before anything is built."""
     problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--max-iterations": (args.max_iterations, ">=1"),
                                 "--save-interval": (args.save_interval, ">=1")})
     if problems:
-        print(f"error: {problems[0]}", file=sys.stderr)
-        return 2
+        raise ConfigError(problems[0])
     cfg = train_config(args.algo, num_envs=args.num_envs, seed=args.seed, terrain=args.terrain)
     cfg.env.randomization = RANDOMIZATIONS[args.randomization]()
     for name, value in CONTROLS[args.control].items():
@@ -70,13 +75,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         apply_overrides(cfg, args.overrides)
     except OverrideError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        raise ConfigError(str(exc)) from exc
     try:
         validate(cfg.env)
     except ValueError as exc:
-        print(f"error: the environment config cannot run: {exc}", file=sys.stderr)
-        return 2
+        raise ConfigError(f"the environment config cannot run: {exc}") from exc
     from slr_warp.robots.go2 import leg_geoms
 
     cfg.env.non_colliding_geoms = leg_geoms(cfg.env.non_colliding_geoms)  # saved as geom names
@@ -94,7 +97,16 @@ def main(argv: list[str] | None = None) -> int:
         problem = (f"a rollout of {samples} samples (--num-envs x algorithm.ppo.num_steps_per_env) cannot fill "
                    f"{minibatches} minibatches (algorithm.ppo.num_mini_batches)")
     if problem:
-        print(f"error: {problem}", file=sys.stderr)
+        raise ConfigError(problem)
+    return cfg
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = config_from_args(args)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     from slr_warp.envs.device import DeviceError, hide_warp_messages, resolve_device
 

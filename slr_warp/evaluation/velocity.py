@@ -72,11 +72,13 @@ def sample_commands(env_count: int, command_count: int, limit: float, seed: int)
     return (torch.rand(command_count, env_count, 3, generator=generator) * 2.0 - 1.0) * float(limit)
 
 
-def track_velocity(env, actor: LoadedActor, commands: Tensor, hold_steps: int,
-                   settle_steps: int) -> tuple[TrackingErrors, Tensor]:
+def track_velocity(env, actor: LoadedActor, commands: Tensor, hold_steps: int, settle_steps: int,
+                   standing: TrackingErrorAccumulator | None = None) -> tuple[TrackingErrors, Tensor]:
     """Run the commands (K, N, 3) on ``env`` (K windows of ``hold_steps`` policy steps each).
 
-    Returns (tracking errors over the valid samples, falls per env (N,) int64).
+    Returns (tracking errors over the valid samples, falls per env (N,) int64). ``standing``, if
+    given, is fed the same commands and valid samples with a zero velocity: the errors of a robot
+    that stands still, the reference a policy must beat to count as tracking.
     """
     device = env.obs_t.device
     n = env.num_envs
@@ -96,6 +98,8 @@ def track_velocity(env, actor: LoadedActor, commands: Tensor, hold_steps: int,
                 velocity = torch.stack((lin[:, 0], lin[:, 1], ang[:, 2]), -1)
                 valid = alive if step >= settle_steps else torch.zeros_like(alive)
                 accumulator.update(command, velocity, valid)
+                if standing is not None:
+                    standing.update(command, torch.zeros_like(velocity), valid)
                 if bool(ended.any()):
                     falls += info["terminated"].long()
                     set_commands(env, command, ended)
@@ -108,8 +112,9 @@ def evaluate_velocity(paths: Sequence[str | Path], protocol: VelocityProtocol, d
 
     Every (checkpoint, seed) pair is one run; per range the result holds ``aggregate_seeds`` over
     the runs (mean and std of the headline LVTE/AVTE), the mean and std over all envs of all runs
-    of the per-env values (``lvte_env_mean`` ...), the fall rate (falls per env and command) and
-    each run's numbers under ``runs``.
+    of the per-env values (``lvte_env_mean`` ...), the fall rate (falls per env and command), the
+    errors of standing still on the same samples (``standing_lvte``, ``standing_avte``, means over
+    the runs) and each run's numbers under ``runs``.
     """
     from slr_warp.envs.go2_env import Go2Env
 
@@ -130,11 +135,13 @@ def evaluate_velocity(paths: Sequence[str | Path], protocol: VelocityProtocol, d
         for limit in protocol.ranges:
             for seed in protocol.seeds:
                 commands = sample_commands(protocol.num_envs, protocol.commands_per_env, limit, seed)
-                result, falls = track_velocity(env, actor, commands, hold, settle)
+                standing = TrackingErrorAccumulator(protocol.num_envs, env.obs_t.device)
+                result, falls = track_velocity(env, actor, commands, hold, settle, standing)
+                still = standing.result()
                 errors[limit].append(result)
                 runs[limit].append({
                     "checkpoint": str(path), "seed": seed, **result.to_dict(),
-                    "falls": int(falls.sum()),
+                    "falls": int(falls.sum()), "standing_lvte": still.lvte, "standing_avte": still.avte,
                 })
     results = {}
     for limit in protocol.ranges:
@@ -160,6 +167,9 @@ def _summary(errors: list[TrackingErrors], runs: list[dict[str, Any]], protocol:
         out[f"{key}_env_std"] = float(per_env.std()) if per_env.size else None
     windows = len(runs) * protocol.num_envs * protocol.commands_per_env
     out["fall_rate"] = sum(r["falls"] for r in runs) / windows
+    for key in ("standing_lvte", "standing_avte"):
+        values = [r[key] for r in runs]
+        out[key] = float(np.mean(values))  # NaN where a run had no valid sample, as the headline
     out["valid_samples"] = sum(r["valid_samples"] for r in runs)
     out["runs"] = runs
     return out
@@ -167,9 +177,10 @@ def _summary(errors: list[TrackingErrors], runs: list[dict[str, Any]], protocol:
 
 def velocity_table(report: dict[str, Any]) -> str:
     """Markdown table: one row per (label, range); LVTE/AVTE as mean ± std over seeds, the
-    per-env spread and the fall rate."""
+    per-env spread, standing still's errors and the fall rate."""
     rows = {(report["label"], name): metrics for name, metrics in report["results"].items()}
-    columns = ["lvte", "avte", "lvte_env", "avte_env", "fall_rate", "seed_count"]
+    columns = ["lvte", "avte", "lvte_env", "avte_env", "standing_lvte", "standing_avte", "fall_rate", "seed_count"]
     table = markdown_table(rows, columns=columns, labels=("method", "command range"))
     return rename_columns(table, {"lvte_env": "LVTE over envs", "avte_env": "AVTE over envs",
+                                  "standing_lvte": "LVTE standing still", "standing_avte": "AVTE standing still",
                                   "fall_rate": "falls per command", "seed_count": "runs"})

@@ -99,8 +99,13 @@ class OnPolicyRunner:
         extras = self.spec.read_extras(self.env)
         return self.alg.policy.act(self.env.obs_t, self._history(), extras), extras
 
-    def learn(self, num_iterations: int) -> list[dict[str, float]]:
-        """Run ``num_iterations`` more iterations; returns each iteration's logged scalars."""
+    def learn(self, num_iterations: int, after_iteration=None) -> list[dict[str, float]]:
+        """Run ``num_iterations`` more iterations; returns each iteration's logged scalars.
+
+        ``after_iteration(runner, scalars) -> bool`` (one process only) is called at every
+        iteration boundary, after the logging and the periodic checkpoint; True ends the run
+        there, with a checkpoint of that iteration.
+        """
         if self.is_main:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             ckpt.write_text_atomic(self.log_dir / "config.json", to_json(self.cfg))
@@ -112,7 +117,7 @@ class OnPolicyRunner:
         last = self.iteration + num_iterations
         steps_per_iteration = self.storage.num_steps * self.env.num_envs
         try:
-            self._loop(num_iterations, history, start, first, last, steps_per_iteration)
+            self._loop(num_iterations, history, start, first, last, steps_per_iteration, after_iteration)
         except KeyboardInterrupt:
             if self.is_main:
                 self.console.print(f"interrupted at iteration {self.iteration}: writing a checkpoint")
@@ -122,7 +127,7 @@ class OnPolicyRunner:
         return history
 
     def _loop(self, num_iterations: int, history: list, start: float, first: int, last: int,
-              steps_per_iteration: int) -> None:
+              steps_per_iteration: int, after_iteration=None) -> None:
         for _ in range(num_iterations):
             t0 = time.perf_counter()
             self.collect()
@@ -162,8 +167,13 @@ class OnPolicyRunner:
             for key, value in scalars.items():
                 self.writer.add_scalar(key, value, self.iteration)
             self._print(scalars, first, last, time.perf_counter() - start)
-            if self.iteration % self.cfg.runner.save_interval == 0 or self.iteration == last:
+            saved = self.iteration % self.cfg.runner.save_interval == 0 or self.iteration == last
+            if saved:
                 self.save(self.log_dir / f"model_{self.iteration}.pt")
+            if after_iteration is not None and after_iteration(self, scalars):
+                if not saved:
+                    self.save(self.log_dir / f"model_{self.iteration}.pt")
+                return
 
     def _print(self, s: dict[str, float], first: int, last: int, elapsed: float) -> None:
         done = self.iteration - first

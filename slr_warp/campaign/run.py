@@ -1,0 +1,68 @@
+"""One call of a campaign: the next pending steps, in order, within a time budget."""
+
+from __future__ import annotations
+
+import time
+
+from rich.console import Console
+
+from slr_warp.campaign import steps
+from slr_warp.campaign.state import CampaignState
+from slr_warp.campaign.summary import commit_of_checkout, write_summary
+
+__all__ = ["run_campaign"]
+
+
+def run_campaign(state: CampaignState, device: str, budget: steps.Budget, console: Console | None = None) -> int:
+    """Run what is pending (benchmark, training with quick evaluations, final evaluations) until
+    the budget is spent or nothing is left; write the summary. Returns the exit status: 0, 1 when
+    a step failed in this call, 130 / 143 after a stop signal."""
+    from slr_warp.cli.signals import interrupt_on_stop_signals
+    from slr_warp.throughput import device_name
+
+    console = console or Console(soft_wrap=True)
+    started = time.monotonic()
+    card, commit = device_name(device), commit_of_checkout()
+    call = state.begin_call(device=device, card=card, commit=commit, budget_s=budget.seconds)
+    ctx = steps.StepContext(state, device, budget, console)
+    failed_before = {n for n, r in state.data["steps"].items() if r["status"] == "failed"}
+    outcome = "nothing pending"
+    with interrupt_on_stop_signals() as stop:
+        try:
+            outcome = _pending(ctx, stop)
+        except KeyboardInterrupt:
+            outcome = "stopped"
+        finally:
+            call["wall_s"] = round(time.monotonic() - started, 1)
+            call["outcome"] = outcome
+            state.save()
+            summary = write_summary(state, card, commit)
+    ctx.say(f"{outcome}; iteration {summary['iterations']} of {summary['target_iterations']}, "
+            f"summary in {state.run_dir.root / 'summary.md'} ({call['wall_s']:.0f} s)")
+    if stop.exit_code is not None:
+        return stop.exit_code
+    failed_now = {n for n, r in state.data["steps"].items() if r["status"] == "failed"} - failed_before
+    return 1 if failed_now else 0
+
+
+def _pending(ctx: steps.StepContext, stop) -> str:
+    """The call's work; returns how it ended."""
+    state, plan = ctx.state, ctx.plan
+    if steps.complete(state):
+        return "nothing pending"
+    for terrain, captured in plan.bench:
+        record = state.step(f"bench_{terrain}")
+        if record is not None and record["status"] != "pending":
+            continue
+        if not steps.bench(ctx, terrain, captured):
+            return "budget spent (benchmark waits)"
+    if stop.signum is not None:
+        return "stopped"
+    trained = steps.train(ctx, stop)
+    if trained == "stopped":
+        return "stopped"
+    if trained == "budget":
+        return "budget spent (training continues next call)"
+    if not steps.final_steps(ctx):
+        return "budget spent (final evaluations continue next call)"
+    return "campaign complete"

@@ -1,0 +1,136 @@
+"""slr-campaign: budgeted calls that continue one campaign, and its summary."""
+
+import dataclasses
+import json
+
+import pytest
+import torch
+from rich.console import Console
+
+from slr_warp.campaign import steps
+from slr_warp.campaign.plans import PLANS, plan_from_dict, plan_problems, smoke
+from slr_warp.campaign.state import CampaignState, PlanMismatch, RunDir, checkpoints
+from slr_warp.cli.campaign import main
+from slr_warp.cli.signals import StopSignal
+from slr_warp.evaluation.velocity import sample_commands
+
+
+class _SpentAt(steps.Budget):
+    """A budget that runs out once the training run holds the checkpoint of ``iteration``."""
+
+    def __init__(self, train_dir, iteration):
+        super().__init__(3600.0)
+        self.train_dir, self.iteration = train_dir, iteration
+
+    def fits(self, seconds):
+        return max(checkpoints(self.train_dir), default=0) < self.iteration
+
+
+def _context(state, budget):
+    return steps.StepContext(state, "cpu", budget, Console(quiet=True))
+
+
+def _model_weights(path):
+    state = torch.load(path, weights_only=True)
+    return state["algorithm"]["model"]
+
+
+def test_plans_round_trip_and_are_checked():
+    for make in PLANS.values():
+        plan = make()
+        assert plan_from_dict(json.loads(json.dumps(dataclasses.asdict(plan)))) == plan
+        assert plan_problems(plan) == []
+    assert PLANS["paper"]().num_envs == 4096 and PLANS["paper"]().train_args == ()
+    bad = dataclasses.replace(smoke(), save_interval=3, quick_eval_interval=4)
+    assert "multiple of save_interval" in plan_problems(bad)[0]
+    with pytest.raises(ValueError, match="unknown plan fields"):
+        plan_from_dict({**dataclasses.asdict(smoke()), "learning_rate": 1.0})
+
+
+def test_training_stops_at_an_iteration_boundary_and_the_next_call_continues_it(tmp_path):
+    plan = dataclasses.replace(smoke(), bench=())
+    split = CampaignState.open(RunDir(tmp_path / "split"), plan)
+    split.begin_call(device="cpu")
+    assert steps.train(_context(split, _SpentAt(split.run_dir.train, 2)), StopSignal()) == "budget"
+    assert sorted(checkpoints(split.run_dir.train)) == [1, 2]
+    assert sorted(split.quick_evals) == [2]  # the iteration-2 evaluation ran before the stop
+    again = CampaignState.open(RunDir(tmp_path / "split"), None)
+    again.begin_call(device="cpu")
+    assert steps.train(_context(again, steps.Budget(3600.0)), StopSignal()) == "done"
+    assert sorted(checkpoints(again.run_dir.train)) == [1, 2, 3, 4]
+    assert sorted(again.quick_evals) == [2, 4]
+    assert [c["iterations"] for c in again.data["calls"]] == [[0, 2], [2, 4]]
+    # the same campaign in one call: the split one continued the very same run
+    whole = CampaignState.open(RunDir(tmp_path / "whole"), plan)
+    whole.begin_call(device="cpu")
+    assert steps.train(_context(whole, steps.Budget(3600.0)), StopSignal()) == "done"
+    a = _model_weights(again.run_dir.train / "model_4.pt")
+    b = _model_weights(whole.run_dir.train / "model_4.pt")
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    # a quick evaluation is RNG-neutral and reproducible: both runs measured the same
+    assert again.quick_evals[4]["lvte"] == pytest.approx(whole.quick_evals[4]["lvte"])
+    q = again.quick_evals[2]
+    assert q["standing_lvte"] > 0 and q["lvte"] > 0
+
+
+def test_budgeted_calls_continue_the_campaign_and_a_finished_one_has_nothing_pending(tmp_path, capsys):
+    run = tmp_path / "c"
+    args = [str(run), "--device", "cpu"]
+    # the first call's budget holds no step: nothing starts, and it says what waits
+    assert main([*args, "--plan", "smoke", "--budget-s", "12", "--reserve-s", "10"]) == 0
+    assert "benchmark waits" in capsys.readouterr().out
+    assert not checkpoints(run / "train")
+    assert main([*args, "--budget-s", "900"]) == 0
+    out = capsys.readouterr().out
+    assert "campaign complete" in out
+    summary = json.loads((run / "summary.json").read_text())
+    for key in ("card", "commit", "plan", "seed", "num_envs", "iterations", "env_steps_per_s", "terrain_level",
+                "velocity"):
+        assert key in summary
+    assert summary["plan"] == "smoke" and summary["iterations"] == 4 and summary["calls"] == 2
+    assert summary["env_steps_per_s"] > 0
+    assert set(summary["velocity"]) == {"1", "2"}
+    velocity = json.loads((run / "results" / "velocity.json").read_text())
+    for key, limit in (("1", 1.0), ("2", 2.0)):
+        v = summary["velocity"][key]
+        assert v["source"] == "final evaluation" and v["iteration"] == 4
+        assert v["lvte"] == velocity["results"][f"[-{limit:g}, {limit:g}]"]["lvte_mean"]
+        metrics = velocity["results"][f"[-{limit:g}, {limit:g}]"]
+        if metrics["fall_rate"] == 0:  # every env measured the same samples: standing still is the
+            c = sample_commands(2, 1, limit, seed=1).double()  # mean command energy, by hand
+            assert v["standing_lvte"] == pytest.approx(float((c[..., :2] ** 2).sum(-1).mean()))
+            assert v["standing_avte"] == pytest.approx(float((c[..., 2] ** 2).mean()))
+    assert [q["iteration"] for q in summary["quick_eval"]] == [2, 4]
+    assert set(summary["steps"].values()) == {"done"}
+    results = run / "results"
+    for name in ("summary.json", "summary.md", "campaign.json", "bench_plane.json", "velocity.md", "terrain.json",
+                 "latent_tsne.png", "training_curves.png", "train/config.json"):
+        assert (results / name).is_file(), name
+    assert list((results / "train").glob("events.out.tfevents.*"))
+    assert not list(results.rglob("*.pt")) and not list(results.rglob("*.onnx"))  # small files only
+    assert (run / "exported" / "policy.onnx").is_file()
+    assert "| [-2, 2] |" in (run / "summary.md").read_text()
+    # a third call finds nothing to do
+    assert main([*args, "--budget-s", "60"]) == 0
+    assert "nothing pending" in capsys.readouterr().out
+    assert json.loads((run / "summary.json").read_text())["calls"] == 3
+
+
+def test_a_campaign_refuses_another_plan_and_bad_input(tmp_path, capsys):
+    run = tmp_path / "c"
+    state = CampaignState.open(RunDir(run), smoke())
+    state.save()
+    assert main([str(run), "--plan", "released", "--budget-s", "60", "--device", "cpu"]) == 2
+    assert "holds a campaign with name 'smoke'" in capsys.readouterr().err
+    assert main([str(run), "--seed", "7", "--budget-s", "60", "--device", "cpu"]) == 2
+    assert "--seed 7 differs" in capsys.readouterr().err
+    assert main([str(run), "--iterations", "2", "--budget-s", "60", "--device", "cpu"]) == 2
+    assert "can only be made longer" in capsys.readouterr().err
+    assert main([str(tmp_path / "new"), "--budget-s", "0"]) == 2
+    assert "--budget-s must be > 0" in capsys.readouterr().err
+    assert main([str(tmp_path / "new"), "--budget-s", "5", "--reserve-s", "9"]) == 2
+    assert "--reserve-s (9) must be below" in capsys.readouterr().err
+    with pytest.raises(PlanMismatch, match="holds no campaign yet"):
+        CampaignState.open(RunDir(tmp_path / "empty"), None)
+    longer = CampaignState.open(RunDir(run), None, extend_to=8)
+    assert longer.plan.iterations == 8 and longer.plan.name == "smoke"
