@@ -11,7 +11,6 @@ from slr_warp.campaign import steps
 from slr_warp.campaign.plans import PLANS, plan_from_dict, plan_problems, smoke
 from slr_warp.campaign.state import CampaignState, PlanMismatch, RunDir, checkpoints
 from slr_warp.cli.campaign import main
-from slr_warp.cli.signals import StopSignal
 from slr_warp.evaluation.velocity import sample_commands
 
 
@@ -51,19 +50,19 @@ def test_training_stops_at_an_iteration_boundary_and_the_next_call_continues_it(
     plan = dataclasses.replace(smoke(), bench=())
     split = CampaignState.open(RunDir(tmp_path / "split"), plan)
     split.begin_call(device="cpu")
-    assert steps.train(_context(split, _SpentAt(split.run_dir.train, 2)), StopSignal()) == "budget"
+    assert steps.train(_context(split, _SpentAt(split.run_dir.train, 2))) == "budget"
     assert sorted(checkpoints(split.run_dir.train)) == [1, 2]
     assert sorted(split.quick_evals) == [2]  # the iteration-2 evaluation ran before the stop
     again = CampaignState.open(RunDir(tmp_path / "split"), None)
     again.begin_call(device="cpu")
-    assert steps.train(_context(again, steps.Budget(3600.0)), StopSignal()) == "done"
+    assert steps.train(_context(again, steps.Budget(3600.0))) == "done"
     assert sorted(checkpoints(again.run_dir.train)) == [1, 2, 3, 4]
     assert sorted(again.quick_evals) == [2, 4]
     assert [c["iterations"] for c in again.data["calls"]] == [[0, 2], [2, 4]]
     # the same campaign in one call: the split one continued the very same run
     whole = CampaignState.open(RunDir(tmp_path / "whole"), plan)
     whole.begin_call(device="cpu")
-    assert steps.train(_context(whole, steps.Budget(3600.0)), StopSignal()) == "done"
+    assert steps.train(_context(whole, steps.Budget(3600.0))) == "done"
     a = _model_weights(again.run_dir.train / "model_4.pt")
     b = _model_weights(whole.run_dir.train / "model_4.pt")
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)

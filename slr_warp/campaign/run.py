@@ -24,12 +24,14 @@ def run_campaign(state: CampaignState, device: str, budget: steps.Budget, consol
     started = time.monotonic()
     card, commit = device_name(device), commit_of_checkout()
     call = state.begin_call(device=device, card=card, commit=commit, budget_s=budget.seconds)
-    ctx = steps.StepContext(state, device, budget, console)
     failed_before = {n for n, r in state.data["steps"].items() if r["status"] == "failed"}
     outcome = "nothing pending"
-    with interrupt_on_stop_signals() as stop:
+    # a first signal ends the call after the step under way (training: at its iteration boundary,
+    # with a checkpoint); a second one at once
+    with interrupt_on_stop_signals(defer=True) as stop:
+        ctx = steps.StepContext(state, device, budget, console, stop)
         try:
-            outcome = _pending(ctx, stop)
+            outcome = _pending(ctx)
         except KeyboardInterrupt:
             outcome = "stopped"
         finally:
@@ -45,9 +47,9 @@ def run_campaign(state: CampaignState, device: str, budget: steps.Budget, consol
     return 1 if failed_now else 0
 
 
-def _pending(ctx: steps.StepContext, stop) -> str:
+def _pending(ctx: steps.StepContext) -> str:
     """The call's work; returns how it ended."""
-    state, plan = ctx.state, ctx.plan
+    state, plan, stop = ctx.state, ctx.plan, ctx.stop
     if steps.complete(state):
         return "nothing pending"
     for terrain, captured in plan.bench:
@@ -56,13 +58,13 @@ def _pending(ctx: steps.StepContext, stop) -> str:
             continue
         if not steps.bench(ctx, terrain, captured):
             return "budget spent (benchmark waits)"
-    if stop.signum is not None:
-        return "stopped"
-    trained = steps.train(ctx, stop)
+        if stop.signum is not None:
+            return "stopped"
+    trained = steps.train(ctx)
     if trained == "stopped":
         return "stopped"
     if trained == "budget":
         return "budget spent (training continues next call)"
     if not steps.final_steps(ctx):
-        return "budget spent (final evaluations continue next call)"
+        return "stopped" if stop.signum is not None else "budget spent (final evaluations continue next call)"
     return "campaign complete"

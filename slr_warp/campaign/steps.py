@@ -12,13 +12,14 @@ import shutil
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from rich.console import Console
 
 from slr_warp.campaign.state import CampaignState, checkpoints
+from slr_warp.cli.signals import StopSignal
 
 __all__ = ["Budget", "StepContext", "bench", "complete", "final_steps", "quick_eval", "train"]
 
@@ -53,7 +54,7 @@ class StepContext:
     device: str
     budget: Budget
     console: Console
-    stopped: bool = False  # a stop signal came: no further step starts
+    stop: StopSignal = field(default_factory=StopSignal)  # once a signal came, no further step starts
 
     @property
     def plan(self):
@@ -162,9 +163,8 @@ class _BudgetStop:
     """The runner's ``after_iteration`` hook: quick evaluations at their iterations, and a stop at
     the boundary where the next iteration (with its quick evaluation) no longer fits."""
 
-    def __init__(self, ctx: StepContext, stop_signal):
+    def __init__(self, ctx: StepContext):
         self.ctx = ctx
-        self.stop_signal = stop_signal
         self.times: list[float] = []
         self.last = time.monotonic()
 
@@ -188,7 +188,7 @@ class _BudgetStop:
                 ctx.state.record_quick_eval(runner.iteration, {"iteration": runner.iteration, "error": error})
                 ctx.say(f"[yellow]quick eval at iteration {runner.iteration} failed: {error}[/yellow]")
         self.last = time.monotonic()
-        if self.stop_signal.signum is not None:
+        if ctx.stop.signum is not None:
             return True
         following = runner.iteration + 1
         if following > plan.iterations:
@@ -203,7 +203,7 @@ class _BudgetStop:
         return False
 
 
-def train(ctx: StepContext, stop_signal) -> str:
+def train(ctx: StepContext) -> str:
     """Continue the training run to the plan's last iteration, within the budget.
 
     Returns "done" (the last iteration is reached), "budget" (stopped for the next call) or
@@ -247,14 +247,14 @@ def train(ctx: StepContext, stop_signal) -> str:
         quick_eval(ctx, iteration, path, runner.writer)
     if runner.iteration >= plan.iterations:
         return "done"
-    hook = _BudgetStop(ctx, stop_signal)
+    hook = _BudgetStop(ctx)
     begin, first_iteration = time.monotonic(), runner.iteration
     runner.learn(plan.iterations - runner.iteration, after_iteration=hook)
     runner.writer.flush()
     ctx.state.data["calls"][-1]["iterations"] = [first_iteration, runner.iteration]
     ctx.state.data["calls"][-1]["training_s"] = round(time.monotonic() - begin, 1)
     ctx.state.save()
-    if stop_signal.signum is not None:
+    if ctx.stop.signum is not None:
         return "stopped"
     return "done" if runner.iteration >= plan.iterations else "budget"
 
@@ -342,7 +342,7 @@ def final_steps(ctx: StepContext) -> bool:
         record = ctx.state.step(name)
         if record is not None and record.get("iteration") == last:
             continue
-        if ctx.stopped:
+        if ctx.stop.signum is not None:
             return False
         estimate = ctx.state.estimate(name)
         if not ctx.budget.fits(estimate):

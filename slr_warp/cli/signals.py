@@ -1,8 +1,10 @@
-"""Stop a run cleanly on SIGINT or SIGTERM: both raise KeyboardInterrupt, so the runner writes a checkpoint.
+"""Stop a run cleanly on SIGINT or SIGTERM.
 
 A process started in the background by a non-interactive shell (``nohup ... &``) inherits an
 ignored SIGINT, and batch schedulers stop jobs with SIGTERM; without this, neither would leave a
-checkpoint behind.
+checkpoint behind. By default both raise KeyboardInterrupt at once; with ``defer=True`` the first
+one is only recorded, so that a training loop can stop at its next iteration boundary with a
+consistent checkpoint, and a second one raises KeyboardInterrupt at once (no checkpoint).
 """
 
 from __future__ import annotations
@@ -25,16 +27,19 @@ class StopSignal:
 
 
 @contextlib.contextmanager
-def interrupt_on_stop_signals():
-    """Inside the block, SIGINT and SIGTERM raise KeyboardInterrupt in the main thread; yields a
-    :class:`StopSignal` that tells which one came."""
+def interrupt_on_stop_signals(defer: bool = False):
+    """Inside the block, SIGINT and SIGTERM raise KeyboardInterrupt in the main thread (with
+    ``defer``, from the second signal on); yields a :class:`StopSignal` that tells which came."""
     received = StopSignal()
     if threading.current_thread() is not threading.main_thread():
         yield received
         return
 
     def interrupt(signum, frame):
-        received.signum = signum
+        first = received.signum is None
+        received.signum = received.signum or signum  # the exit code follows the first signal
+        if defer and first:
+            return
         raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
 
     previous = {s: signal.signal(s, interrupt) for s in (signal.SIGINT, signal.SIGTERM)}

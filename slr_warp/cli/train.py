@@ -175,8 +175,9 @@ def main(argv: list[str] | None = None) -> int:
     from slr_warp.cli.signals import interrupt_on_stop_signals
 
     try:
-        with interrupt_on_stop_signals() as stop:  # SIGINT / SIGTERM: checkpoint, then exit
-            runner.learn(remaining)
+        # SIGINT / SIGTERM: finish the iteration, checkpoint, exit; a second signal: exit at once
+        with interrupt_on_stop_signals(defer=True) as stop:
+            runner.learn(remaining, stop=stop)
     except BaseException:
         if distributed is not None:
             distributed.close(synchronize=False)

@@ -16,6 +16,7 @@ from slr_warp.runners import checkpoint as ckpt
 from slr_warp.runners.captured_act import CapturedAct
 from slr_warp.runners.config import TrainConfig, to_json
 from slr_warp.runners.episode_stats import EpisodeStats
+from slr_warp.runners.non_finite import NonFiniteGuard, NonFiniteTraining, non_finite_entries
 
 
 class OnPolicyRunner:
@@ -45,6 +46,7 @@ class OnPolicyRunner:
         self._writer = None
         self._act = None  # the rollout's policy step, captured on first use where enabled
         self._update = None  # the learning phase, its minibatch step captured on first use where enabled
+        self.guard = NonFiniteGuard(self.alg)  # a non-finite learning phase is rolled back, never kept
 
     # ------------------------------------------------------------------ logging
     @property
@@ -83,12 +85,19 @@ class OnPolicyRunner:
             self.alg.compute_returns(storage, env.obs_t, self._history(), spec.read_extras(env))
 
     def update(self) -> dict[str, float]:
-        """The learning phase on the collected rollout (PPO + the method's extensions)."""
+        """The learning phase on the collected rollout (PPO + the method's extensions); rolled
+        back when it leaves a non-finite loss or weight (``train/skipped_updates`` counts them)."""
+        self.guard.snapshot()
         if not self.cfg.runner.capture_update:
-            return self.alg.update(self.storage)
-        if self._update is None:  # after any checkpoint load: the optimiser's state is final here
-            self._update = CapturedUpdate(self.alg, self.storage)
-        return self._update.update()
+            losses = self.alg.update(self.storage)
+        else:
+            if self._update is None:  # after any checkpoint load: the optimiser's state is final here
+                self._update = CapturedUpdate(self.alg, self.storage)
+            losses = self._update.update()
+        if not self.guard.check(losses):
+            self.console.print(f"[yellow]iteration {self.iteration + 1}: non-finite losses or weights, the update "
+                               f"was rolled back ({self.guard.in_a_row} in a row)[/yellow]")
+        return losses
 
     def _history(self):
         """The env's live history view when the method reads o^H, else None."""
@@ -99,12 +108,16 @@ class OnPolicyRunner:
         extras = self.spec.read_extras(self.env)
         return self.alg.policy.act(self.env.obs_t, self._history(), extras), extras
 
-    def learn(self, num_iterations: int, after_iteration=None) -> list[dict[str, float]]:
+    def learn(self, num_iterations: int, after_iteration=None, stop=None) -> list[dict[str, float]]:
         """Run ``num_iterations`` more iterations; returns each iteration's logged scalars.
 
         ``after_iteration(runner, scalars) -> bool`` (one process only) is called at every
         iteration boundary, after the logging and the periodic checkpoint; True ends the run
-        there, with a checkpoint of that iteration.
+        there, with a checkpoint of that iteration. ``stop`` (a :class:`~slr_warp.cli.signals.StopSignal`
+        of a deferred stop) ends the run the same way at the boundary after its signal came. A
+        KeyboardInterrupt inside an iteration ends it at once without a checkpoint: the state in
+        the middle of an iteration cannot be resumed exactly, and the last checkpoint stays the
+        newest one.
         """
         if self.is_main:
             self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -117,17 +130,19 @@ class OnPolicyRunner:
         last = self.iteration + num_iterations
         steps_per_iteration = self.storage.num_steps * self.env.num_envs
         try:
-            self._loop(num_iterations, history, start, first, last, steps_per_iteration, after_iteration)
+            self._loop(num_iterations, history, start, first, last, steps_per_iteration, after_iteration, stop)
         except KeyboardInterrupt:
             if self.is_main:
-                self.console.print(f"interrupted at iteration {self.iteration}: writing a checkpoint")
-                self.save(self.log_dir / f"model_{self.iteration}.pt")
+                held = sorted(self.log_dir.glob("model_*.pt"), key=lambda p: p.stat().st_mtime)
+                newest = f"the newest is {held[-1].name}" if held else "none was written"
+                self.console.print(f"stopped at once during iteration {self.iteration + 1}: no checkpoint written "
+                                   f"({newest})")
         if self.is_main:
             self.writer.flush()
         return history
 
     def _loop(self, num_iterations: int, history: list, start: float, first: int, last: int,
-              steps_per_iteration: int, after_iteration=None) -> None:
+              steps_per_iteration: int, after_iteration=None, stop=None) -> None:
         for _ in range(num_iterations):
             t0 = time.perf_counter()
             self.collect()
@@ -140,6 +155,7 @@ class OnPolicyRunner:
             scalars = {f"loss/{k}": v for k, v in losses.items() if k != "lr"}
             scalars["train/learning_rate"] = losses["lr"]
             scalars["train/action_std"] = float(self.alg.policy.action_std.detach().mean())
+            scalars["train/skipped_updates"] = float(self.guard.skipped)
             scalars.update(self.stats.summary())
             scalars["perf/collection_time"] = t1 - t0
             scalars["perf/learning_time"] = t2 - t1
@@ -170,7 +186,11 @@ class OnPolicyRunner:
             saved = self.iteration % self.cfg.runner.save_interval == 0 or self.iteration == last
             if saved:
                 self.save(self.log_dir / f"model_{self.iteration}.pt")
-            if after_iteration is not None and after_iteration(self, scalars):
+            stopping = after_iteration is not None and after_iteration(self, scalars)
+            if stop is not None and stop.signum is not None:
+                self.console.print(f"interrupted at iteration {self.iteration}: writing a checkpoint")
+                stopping = True
+            if stopping:
                 if not saved:
                     self.save(self.log_dir / f"model_{self.iteration}.pt")
                 return
@@ -202,6 +222,9 @@ class OnPolicyRunner:
         }
         if self.device.type == "cuda":
             payload["rng"]["cuda"] = torch.cuda.get_rng_state(self.device)
+        bad = non_finite_entries(payload["algorithm"])
+        if bad:  # never a checkpoint that would resume into NaN
+            raise NonFiniteTraining(f"not writing {path}: non-finite values in {', '.join(bad[:5])}")
         ckpt.write_atomic(Path(path), payload)
 
     def load(self, path: str | Path, state: dict | None = None) -> None:

@@ -1,0 +1,107 @@
+"""Non-finite learning never reaches the weights or a checkpoint; stop signals end at an iteration boundary."""
+
+import os
+import signal
+
+import pytest
+import torch
+
+from slr_warp.cli.signals import interrupt_on_stop_signals
+from slr_warp.runners.non_finite import NonFiniteTraining, non_finite_entries
+from test_runner import make_runner, small_config
+
+
+def _weights(runner):
+    return {k: v.clone() for k, v in runner.alg.policy.state_dict().items()}
+
+
+def test_an_overflowing_reward_is_rolled_back_and_stops_the_run_without_a_nan_checkpoint(tmp_path):
+    cfg = small_config("slr")
+    cfg.env.rewards.tracking_lin_vel = 1e39  # finite as a Python float, inf once in float32
+    runner = make_runner(cfg, tmp_path / "run")
+    before = _weights(runner)
+    with pytest.raises(NonFiniteTraining, match="3 learning phases in a row"):
+        runner.learn(10)
+    after = _weights(runner)
+    assert before.keys() == after.keys() and all(torch.equal(before[k], after[k]) for k in before)
+    assert runner.guard.skipped == 3 and runner.iteration == 2  # two skipped iterations logged, the third raised
+    for state in runner.alg.optimizer.state.values():  # Adam's moments of the rolled-back first step: fresh
+        for value in state.values():
+            assert bool(torch.isfinite(value).all()) and float(value.abs().sum()) == 0.0
+    for path in (tmp_path / "run").glob("model_*.pt"):
+        saved = torch.load(path, weights_only=True)
+        assert non_finite_entries(saved["algorithm"]) == [], path
+        assert all(torch.equal(saved["algorithm"]["model"][k], before[k]) for k in before)
+
+
+def test_a_good_update_after_a_bad_one_is_kept(tmp_path):
+    cfg = small_config("ppo")
+    runner = make_runner(cfg, tmp_path / "run")
+    runner.learn(1)
+    kept = _weights(runner)
+    runner.guard.snapshot()
+    with torch.no_grad():
+        next(runner.alg.policy.parameters()).fill_(float("nan"))  # as a diverged update would leave it
+    assert runner.guard.check({"value": 0.1}) is False and runner.guard.in_a_row == 1
+    assert all(torch.equal(kept[k], v) for k, v in _weights(runner).items())
+    history = runner.learn(1)
+    assert runner.guard.in_a_row == 0 and history[-1]["train/skipped_updates"] == 1.0
+    assert not all(torch.equal(kept[k], v) for k, v in _weights(runner).items())  # it learnt
+
+
+def test_a_checkpoint_with_non_finite_weights_is_refused(tmp_path):
+    runner = make_runner(small_config("ppo"), tmp_path / "run")
+    with torch.no_grad():
+        next(runner.alg.policy.parameters())[0] = float("inf")
+    with pytest.raises(NonFiniteTraining, match="not writing"):
+        runner.save(tmp_path / "run" / "model_0.pt")
+    assert not (tmp_path / "run" / "model_0.pt").exists()
+    assert non_finite_entries({"a": [torch.zeros(2), {"b": torch.tensor([1.0, float("nan")])}], "c": 2.0}) == ["a.1.b"]
+
+
+def test_a_stop_signal_ends_training_at_the_iteration_boundary_with_the_boundary_state(tmp_path):
+    cfg = small_config("ppo")
+    runner = make_runner(cfg, tmp_path / "run")
+    signalled = []
+
+    def signal_once(r, scalars):  # the signal arrives in the middle of iteration 2's rollout
+        if r.iteration == 1 and not signalled:
+            original = r.env.step
+
+            def step(actions):
+                if not signalled:
+                    signalled.append(True)
+                    os.kill(os.getpid(), signal.SIGTERM)
+                return original(actions)
+
+            r.env.step = step
+        return False
+
+    with interrupt_on_stop_signals(defer=True) as stop:
+        history = runner.learn(10, after_iteration=signal_once, stop=stop)
+    assert stop.exit_code == 143 and len(history) == 2 and runner.iteration == 2  # iteration 2 was finished
+    saved = torch.load(tmp_path / "run" / "model_2.pt", weights_only=True)
+    assert saved["iteration"] == 2
+    assert all(torch.equal(saved["algorithm"]["model"][k], v) for k, v in _weights(runner).items())
+    # the same two iterations without a signal: the stop changed nothing of the state
+    plain = make_runner(cfg, tmp_path / "plain")
+    plain.learn(2)
+    assert all(torch.equal(v, _weights(plain)[k]) for k, v in _weights(runner).items())
+
+
+def test_a_second_signal_stops_at_once_without_writing(tmp_path):
+    runner = make_runner(small_config("ppo"), tmp_path / "run")
+    count = []
+    original = runner.env.step
+
+    def step(actions):
+        count.append(1)
+        if len(count) in (3, 5):  # two signals inside iteration 1
+            os.kill(os.getpid(), signal.SIGINT)
+        return original(actions)
+
+    runner.env.step = step
+    with interrupt_on_stop_signals(defer=True) as stop:
+        runner.learn(10, stop=stop)
+    assert stop.exit_code == 130 and runner.iteration == 0
+    assert not list((tmp_path / "run").glob("model_*.pt"))
