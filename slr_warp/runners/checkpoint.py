@@ -39,6 +39,15 @@ def write_atomic(path: Path, payload: dict[str, Any]) -> None:
     replace_atomically(path, lambda tmp: torch.save(payload, tmp))
 
 
+def remove_stale_temporaries(folder: Path) -> list[Path]:
+    """Delete the temporary files a process killed during :func:`replace_atomically` left in
+    ``folder`` (``<name>.<random>.tmp``); returns them."""
+    stale = [p for p in Path(folder).glob("*.*.tmp") if p.is_file()] if Path(folder).is_dir() else []
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return stale
+
+
 def write_text_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically."""
     replace_atomically(path, lambda tmp: Path(tmp).write_text(text))
@@ -59,6 +68,13 @@ def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]
         if any(name.split("/", 1)[-1].startswith("code/") for name in archive.namelist()):
             raise CheckpointError(f"'{path}' is an exported TorchScript policy, not a training checkpoint: "
                                   "pass the run's model_N.pt")
+        try:
+            damaged = archive.testzip()  # every record against the CRC-32 torch.save stored with it
+        except (zipfile.BadZipFile, OSError, EOFError) as exc:
+            damaged = f"the archive ({exc})"
+    if damaged:
+        raise CheckpointError(f"'{path}' is damaged: {damaged} does not match its stored checksum (a corrupt or "
+                              "partly copied file); use another checkpoint of the run")
     try:
         state = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:  # corrupt file, foreign pickle, ...

@@ -121,6 +121,7 @@ class OnPolicyRunner:
         """
         if self.is_main:
             self.log_dir.mkdir(parents=True, exist_ok=True)
+            ckpt.remove_stale_temporaries(self.log_dir)  # of a process killed while it saved
             ckpt.write_text_atomic(self.log_dir / "config.json", to_json(self.cfg))
         if self.iteration == 0 and self.cfg.runner.random_episode_start:
             self.env.spread_episode_steps()  # a fresh run; a resumed one carries its env state
