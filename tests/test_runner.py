@@ -64,6 +64,35 @@ def test_training_writes_events_and_checkpoints_and_resumes_exactly(tmp_path, al
             assert again[0][key] == pytest.approx(value, rel=1e-4, abs=1e-6), key
 
 
+def test_episode_statistics_continue_across_a_resume(tmp_path):
+    cfg = small_config("ppo")
+    cfg.terrain = "plane"
+    cfg.env.episode_length_s = 0.3  # 15-step episodes: several end in every 8-step iteration
+    whole = make_runner(cfg, tmp_path / "whole").learn(4)
+    make_runner(cfg, tmp_path / "split").learn(2)
+    resumed = make_runner(cfg, tmp_path / "resumed")
+    resumed.load(tmp_path / "split" / "model_2.pt")
+    again = resumed.learn(2)
+    for key in ("episode/reward", "episode/length"):
+        assert key in whole[2] and key in whole[3]
+        assert [h[key] for h in again] == pytest.approx([whole[2][key], whole[3][key]], rel=1e-5), key
+
+
+def test_resuming_an_older_checkpoint_does_not_overwrite_later_ones(tmp_path, capsys):
+    run = tmp_path / "run"
+    flags = ["--device", "cpu", "--num-envs", "4", "--terrain", "plane", "--algo", "ppo",
+             "--set", "algorithm.ppo.num_steps_per_env=8", "--save-interval", "1"]
+    assert train_main([*flags, "--max-iterations", "3", "--log-dir", str(run)]) == 0
+    later = (run / "model_3.pt").read_bytes()
+    assert train_main([*flags, "--max-iterations", "3", "--resume", str(run / "model_1.pt")]) == 2
+    err = capsys.readouterr().err
+    assert "holds later checkpoints (model_3.pt)" in err and "--log-dir" in err and len(err.strip().splitlines()) == 1
+    assert (run / "model_3.pt").read_bytes() == later
+    branch = tmp_path / "branch"
+    assert train_main([*flags, "--max-iterations", "3", "--resume", str(run / "model_1.pt"), "--log-dir", str(branch)]) == 0
+    assert (branch / "model_3.pt").is_file() and (run / "model_3.pt").read_bytes() == later
+
+
 @pytest.mark.parametrize("spread", [True, False])
 def test_a_fresh_run_starts_the_envs_at_random_episode_steps(tmp_path, spread):
     cfg = small_config("ppo")

@@ -101,6 +101,24 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     return cfg
 
 
+def _later_checkpoints(resume: Path, log_dir: Path) -> str | None:
+    """Why resuming ``resume`` into ``log_dir`` would overwrite checkpoints of later iterations, or None."""
+    import re
+
+    def iteration(path: Path) -> int | None:
+        match = re.fullmatch(r"model_(\d+)\.pt", path.name)
+        return int(match.group(1)) if match else None
+
+    start = iteration(resume)
+    if start is None or not log_dir.is_dir():
+        return None
+    later = sorted((it, p.name) for p in log_dir.glob("model_*.pt") if (it := iteration(p)) is not None and it > start)
+    if not later:
+        return None
+    return (f"{log_dir} holds later checkpoints ({later[-1][1]}): resuming {resume.name} there would overwrite "
+            f"them; pass --log-dir NEW_FOLDER to branch off from {resume.name}, or --resume {log_dir / later[-1][1]}")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -120,6 +138,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.resume:
         log_dir = Path(args.log_dir) if args.log_dir else Path(args.resume).resolve().parent
+        problem = _later_checkpoints(Path(args.resume), log_dir)
+        if problem:
+            print(f"error: {problem}", file=sys.stderr)
+            return 2
     else:
         log_dir = Path(args.log_dir or f"runs/{args.algo}_{time.strftime('%Y%m%d_%H%M%S')}")
         held = sorted(log_dir.glob("model_*.pt")) if log_dir.is_dir() else []

@@ -61,3 +61,11 @@ class EpisodeStats:
         for t in (self.finished, self.return_sum, self.length_sum, self.term_sum, self.term_count, self.end_count):
             t.zero_()
         return out
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """The running return and length of every env's episode (what a resumed run continues)."""
+        return {"episode_return": self.episode_return.clone(), "episode_length": self.episode_length.clone()}
+
+    def load_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        for name in ("episode_return", "episode_length"):
+            getattr(self, name).copy_(state[name])

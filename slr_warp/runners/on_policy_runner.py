@@ -219,6 +219,7 @@ class OnPolicyRunner:
             "config": to_json(self.cfg),
             "algorithm": self.alg.state_dict(),
             "env": self.env.state_dict(),
+            "episode_stats": self.stats.state_dict(),
             "rng": {"torch": torch.get_rng_state()},
         }
         if self.device.type == "cuda":
@@ -241,6 +242,8 @@ class OnPolicyRunner:
             self.alg.load_state_dict(state["algorithm"])
             if self.is_main:  # the checkpoint holds rank 0's envs; other ranks keep their own
                 self.env.load_state_dict(state["env"])
+                if "episode_stats" in state:  # absent from checkpoints written before it was saved
+                    self.stats.load_state_dict(state["episode_stats"])
             torch.set_rng_state(state["rng"]["torch"].cpu())
             if "cuda" in state["rng"] and self.device.type == "cuda":
                 torch.cuda.set_rng_state(state["rng"]["cuda"].cpu(), self.device)
