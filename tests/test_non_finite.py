@@ -105,3 +105,49 @@ def test_a_second_signal_stops_at_once_without_writing(tmp_path):
         runner.learn(10, stop=stop)
     assert stop.exit_code == 130 and runner.iteration == 0
     assert not list((tmp_path / "run").glob("model_*.pt"))
+
+
+@pytest.mark.parametrize("setting, told", [
+    ("env.rewards.tracking_lin_vel=1e39", "env.rewards.tracking_lin_vel = 1e+39 is not a finite float32"),
+    ("algorithm.ppo.gamma=5", "algorithm.ppo.gamma (the discount) must be in (0, 1], got 5.0"),
+    ("algorithm.ppo.lam=-3", "algorithm.ppo.lam (the GAE lambda) must be in (0, 1]"),
+    ("algorithm.ppo.clip_param=-1", "algorithm.ppo.clip_param (the PPO clip) must be > 0"),
+    ("algorithm.ppo.max_grad_norm=0", "algorithm.ppo.max_grad_norm (the gradient-norm clip"),
+    ("env.observations.clip=-1", "env.observations.clip (the observation clip) must be > 0"),
+    ("env.rewards.tracking_sigma=0", "env.rewards.tracking_sigma (the tracking terms' shaping scale) must be > 0"),
+])
+def test_values_that_would_spoil_a_run_are_refused_before_it_starts(tmp_path, capsys, setting, told):
+    from slr_warp.cli.train import main as train_main
+
+    run = tmp_path / "run"
+    code = train_main(["--device", "cpu", "--num-envs", "4", "--terrain", "plane", "--log-dir", str(run),
+                       "--set", setting])
+    err = capsys.readouterr().err
+    assert code == 2 and told in err and len(err.strip().splitlines()) == 1, err
+    assert not run.exists()
+
+
+def test_an_env_count_beyond_the_memory_is_refused_at_once(tmp_path, capsys):
+    import time
+
+    from slr_warp.cli.train import main as train_main
+
+    start = time.monotonic()
+    code = train_main(["--device", "cpu", "--num-envs", "10000000", "--log-dir", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert code == 2 and "--num-envs 10000000 needs at least" in err and "lower --num-envs" in err
+    assert time.monotonic() - start < 20 and not (tmp_path / "run").exists()
+
+
+def test_the_training_command_ends_with_one_line_when_learning_stays_non_finite(tmp_path, capsys, monkeypatch):
+    from slr_warp.cli.train import main as train_main
+    from slr_warp.runners import config as run_config
+
+    monkeypatch.setattr(run_config, "RANGE_RULES", ())  # let a bad value through, as a float32 overflow inside would
+    code = train_main(["--device", "cpu", "--num-envs", "4", "--terrain", "plane", "--algo", "ppo",
+                       "--log-dir", str(tmp_path / "run"), "--set", "algorithm.ppo.num_steps_per_env=8",
+                       "algorithm.ppo.gamma=1e30", "--save-interval", "1"])
+    err = capsys.readouterr().err
+    assert code == 1 and "3 learning phases in a row" in err and len(err.strip().splitlines()) == 1
+    for path in (tmp_path / "run").glob("model_*.pt"):
+        assert non_finite_entries(torch.load(path, weights_only=True)["algorithm"]) == []

@@ -60,7 +60,14 @@ def _pending(ctx: steps.StepContext) -> str:
             return "budget spent (benchmark waits)"
         if stop.signum is not None:
             return "stopped"
-    trained = steps.train(ctx)
+    from slr_warp.runners.non_finite import NonFiniteTraining
+
+    try:
+        trained = steps.train(ctx)
+    except NonFiniteTraining as exc:  # the weights and checkpoints stay finite; the run cannot go on
+        state.record_step("train", "failed", 0.0, error=str(exc))
+        ctx.say(f"[red]training stopped: {exc}[/red]")
+        return "training failed"
     if trained == "stopped":
         return "stopped"
     if trained == "budget":

@@ -89,6 +89,11 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         cfg.runner.save_interval = args.save_interval
     cfg.runner.capture_policy = args.capture_policy
     cfg.runner.capture_update = args.capture_update
+    from slr_warp.runners.config import config_problems
+
+    problems = config_problems(cfg)
+    if problems:
+        raise ConfigError(problems[0])
     from slr_warp.terrains.config import spec_problem
 
     problem = spec_problem(cfg.terrain)
@@ -99,6 +104,26 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     if problem:
         raise ConfigError(problem)
     return cfg
+
+
+def memory_problem(cfg: TrainConfig, device: str) -> str | None:
+    """Why ``cfg.env.num_envs`` cannot fit the device's memory (a lower-bound estimate), or None."""
+    from slr_warp.runners.config import memory_estimate_bytes
+
+    need = memory_estimate_bytes(cfg)
+    if device.startswith("cuda"):
+        import torch
+
+        have, where = torch.cuda.get_device_properties(device).total_memory, f"the GPU's ({device})"
+    else:
+        import os
+
+        have, where = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"), "this machine's"
+    if need <= have:
+        return None
+    gib = 1024 ** 3
+    return (f"--num-envs {cfg.env.num_envs} needs at least {need / gib:.0f} GiB (rollout storage and simulation "
+            f"state), more than {where} {have / gib:.0f} GiB: lower --num-envs")
 
 
 def _later_checkpoints(resume: Path, log_dir: Path) -> str | None:
@@ -135,6 +160,10 @@ def main(argv: list[str] | None = None) -> int:
         device = resolve_device(args.device)
     except DeviceError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    problem = memory_problem(cfg, device)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     if args.resume:
         log_dir = Path(args.log_dir) if args.log_dir else Path(args.resume).resolve().parent
@@ -195,11 +224,17 @@ def main(argv: list[str] | None = None) -> int:
             f"iterations {runner.iteration}..{cfg.runner.max_iterations}, logs in {log_dir}"
         )
     from slr_warp.cli.signals import interrupt_on_stop_signals
+    from slr_warp.runners.non_finite import NonFiniteTraining
 
     try:
         # SIGINT / SIGTERM: finish the iteration, checkpoint, exit; a second signal: exit at once
         with interrupt_on_stop_signals(defer=True) as stop:
             runner.learn(remaining, stop=stop)
+    except NonFiniteTraining as exc:
+        if distributed is not None:
+            distributed.close(synchronize=False)
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     except BaseException:
         if distributed is not None:
             distributed.close(synchronize=False)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import types
 import typing
 from dataclasses import dataclass, field
@@ -141,3 +142,67 @@ def _brief(value, limit: int = 80) -> str:
         return f"section {text if len(text) <= limit else text[:limit - 4] + '...}'}"
     text = repr(value)
     return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+FLOAT32_MAX = 3.4028234663852886e38
+
+# (dotted key, rule, why): ranges a run needs that the dataclasses' types cannot say
+RANGE_RULES = (
+    ("algorithm.ppo.gamma", "(0, 1]", "the discount"),
+    ("algorithm.ppo.lam", "(0, 1]", "the GAE lambda"),
+    ("algorithm.ppo.clip_param", "> 0", "the PPO clip"),
+    ("algorithm.ppo.max_grad_norm", "> 0", "the gradient-norm clip (0 would stop all learning)"),
+    ("algorithm.ppo.desired_kl", "> 0", "the adaptive learning rate's KL target"),
+    ("algorithm.ppo.adam_eps", "> 0", "Adam's epsilon"),
+    ("algorithm.ppo.value_loss_coef", ">= 0", "the value-loss weight"),
+    ("env.rewards.tracking_sigma", "> 0", "the tracking terms' shaping scale"),
+    ("env.observations.clip", "> 0", "the observation clip"),
+    ("env.episode_length_s", "> 0", "the episode length"),
+)
+
+
+def _check(value: float, rule: str) -> bool:
+    if rule == "(0, 1]":
+        return 0.0 < value <= 1.0
+    if rule == "> 0":
+        return value > 0.0
+    return value >= 0.0
+
+
+def _floats(obj, prefix: str = ""):
+    """(dotted key, value) of every float in a nested config dataclass (tuples included)."""
+    for f in dataclasses.fields(obj):
+        value, key = getattr(obj, f.name), f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            yield from _floats(value, key + ".")
+        elif isinstance(value, float):
+            yield key, value
+        elif isinstance(value, tuple):
+            for i, item in enumerate(value):
+                if isinstance(item, float):
+                    yield f"{key}[{i}]", item
+
+
+def config_problems(cfg: TrainConfig) -> list[str]:
+    """What makes ``cfg`` unrunnable before anything is built: a float that is not finite in
+    float32 (the kernels' and networks' precision), or a value outside its range."""
+    problems = [f"{key} = {value!r} is not a finite float32 (|x| <= 3.4e38): it would overflow to inf or NaN "
+                "in the simulation or the networks"
+                for key, value in _floats(cfg) if not math.isfinite(value) or abs(value) > FLOAT32_MAX]
+    for key, rule, what in RANGE_RULES:
+        value = cfg
+        for part in key.split("."):
+            value = getattr(value, part)
+        if not _check(float(value), rule):
+            problems.append(f"{key} ({what}) must be {rule.replace('(0, 1]', 'in (0, 1]')}, got {value!r}")
+    return problems
+
+
+def memory_estimate_bytes(cfg: TrainConfig) -> int:
+    """A lower bound of the memory a run needs: the rollout storage (observations, their history,
+    actions, Gaussian parameters, values, returns) plus the simulation state, about 32 KB a world."""
+    obs, actions = 45, 12
+    history = cfg.env.observations.history_length * obs
+    per_step = obs + history + 3 * actions + 8  # o, o^H, action/mean/std, reward/done/value/return/...
+    per_env = 4 * cfg.algorithm.ppo.num_steps_per_env * per_step + 32 * 1024
+    return cfg.env.num_envs * per_env
