@@ -45,3 +45,38 @@ def test_compare_two_methods_two_seeds(tmp_path):
 def test_compare_rejects_unknown_methods():
     with pytest.raises(SystemExit):
         main(["--algos", "dreamer"])
+
+
+def test_a_rollout_too_small_for_the_minibatches_is_refused_at_once(tmp_path, capsys):
+    assert main(["--num-envs", "1", "--steps-per-env", "2", "--device", "cpu", "--out", str(tmp_path / "c")]) == 2
+    assert "cannot fill PPO's 4 minibatches" in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()
+
+
+def test_a_stop_signal_ends_the_whole_comparison_without_a_table(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "cmp"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "slr_warp.cli.compare", "--algos", "ppo", "slr", "--seeds", "1", "--iterations",
+         "100000", "--num-envs", "2", "--device", "cpu", "--terrain", "plane", "--out", str(out),
+         "--steps-per-env", "8"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 240
+        while not list((out / "ppo_s1").glob("events.out.tfevents.*")):  # the first run is training
+            assert proc.poll() is None and time.time() < deadline, proc.communicate()
+            time.sleep(0.2)
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr
+    assert "stopped during ppo seed 1" in stderr and "no comparison written" in stderr
+    assert not (out / "comparison.json").exists() and not (out / "slr_s1").exists()
+    assert list((out / "ppo_s1").glob("model_*.pt"))  # the stopped run kept its boundary checkpoint
+    assert "[ppo seed 1] training" in stdout and "Warp" not in stdout

@@ -59,8 +59,15 @@ def mean_std(values: list[float | None]) -> tuple[float | None, float | None]:
     return float(np.mean(present)), float(np.std(present))
 
 
-def train_one(algo: str, seed: int, args, device: str, run_dir: Path) -> tuple[Path, list[dict[str, float]]]:
-    """Train one (method, seed) run; returns its last checkpoint and the logged scalars."""
+class Stopped(Exception):
+    """A stop signal ended the comparison: no table is written."""
+
+
+def train_one(algo: str, seed: int, args, device: str, run_dir: Path, stop=None) -> tuple[Path, list[dict[str, float]]]:
+    """Train one (method, seed) run; returns its last checkpoint and the logged scalars.
+
+    ``stop``: a deferred :class:`~slr_warp.cli.signals.StopSignal`; once it has come, the run
+    ends at its iteration boundary (with a checkpoint) and :class:`Stopped` is raised."""
     import torch
 
     from slr_warp.envs.factory import make_env
@@ -74,11 +81,14 @@ def train_one(algo: str, seed: int, args, device: str, run_dir: Path) -> tuple[P
         cfg.algorithm.ppo.num_steps_per_env = args.steps_per_env
     torch.manual_seed(seed)
     runner = OnPolicyRunner(make_env(cfg, device), cfg, run_dir)
-    history = runner.learn(args.iterations)
+    history = runner.learn(args.iterations, stop=stop)
+    if stop is not None and stop.signum is not None:
+        raise Stopped(f"stopped during {algo} seed {seed} at iteration {runner.iteration} of {args.iterations} "
+                      f"(checkpoint in {run_dir}): no comparison written")
     return run_dir / f"model_{runner.iteration}.pt", history
 
 
-def compare(args) -> dict[str, Any]:
+def compare(args, stop=None) -> dict[str, Any]:
     from slr_warp.envs.device import resolve_device
     from slr_warp.evaluation.curves import plot_curves, read_run
     from slr_warp.evaluation.velocity import VelocityProtocol, evaluate_velocity
@@ -94,7 +104,10 @@ def compare(args) -> dict[str, Any]:
         checkpoints, rewards, levels = [], [], []
         for seed in args.seeds:
             run_dir = out / f"{algo}_s{seed}"
-            checkpoint, history = train_one(algo, seed, args, device, run_dir)
+            if stop is not None and stop.signum is not None:
+                raise Stopped(f"stopped before {algo} seed {seed}: no comparison written")
+            print(f"[{algo} seed {seed}] training {args.iterations} iterations into {run_dir}", flush=True)
+            checkpoint, history = train_one(algo, seed, args, device, run_dir, stop)
             checkpoints.append(checkpoint)
             rewards.append(final_value(history, "episode/reward", args.final_window))
             levels.append(final_value(history, "terrain/mean_level", args.final_window))
@@ -151,6 +164,12 @@ def main(argv: list[str] | None = None) -> int:
     if not problems and args.final_window > 1:
         problems.append(f"--final-window is a fraction of the iterations, in (0, 1], got {args.final_window}")
     problems += _repeat_problems(args)
+    from slr_warp.algorithms.config import PPOConfig
+
+    minibatches, steps = PPOConfig.num_mini_batches, args.steps_per_env or PPOConfig.num_steps_per_env
+    if not problems and args.num_envs * steps < minibatches:
+        problems.append(f"a rollout of {args.num_envs * steps} samples (--num-envs x --steps-per-env) cannot fill "
+                        f"PPO's {minibatches} minibatches: raise --num-envs or --steps-per-env")
     from slr_warp.terrains.config import spec_problem
 
     if terrain_problem := spec_problem(args.terrain):
@@ -172,14 +191,24 @@ def main(argv: list[str] | None = None) -> int:
         for problem in problems:
             print(f"error: {problem}", file=sys.stderr)
         return 2
-    from slr_warp.envs.device import DeviceError
+    from slr_warp.envs.device import DeviceError, hide_warp_messages
     from slr_warp.envs.factory import TerrainSpecError
 
-    try:
-        report = compare(args)
-    except (DeviceError, TerrainSpecError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    from slr_warp.cli.signals import interrupt_on_stop_signals
+
+    hide_warp_messages()
+    # a first SIGINT / SIGTERM ends the run under way at its iteration boundary, a second at once;
+    # either ends the whole comparison with the shell's status and no table
+    with interrupt_on_stop_signals(defer=True) as stop:
+        try:
+            report = compare(args, stop)
+        except (DeviceError, TerrainSpecError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except (Stopped, KeyboardInterrupt) as exc:
+            told = str(exc) if isinstance(exc, Stopped) else "stopped at once: no comparison written"
+            print(f"slr-compare: {told}", file=sys.stderr)
+            return stop.exit_code or 130
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "comparison.json").write_text(json.dumps(report, indent=2, default=str))
