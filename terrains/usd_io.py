@@ -130,6 +130,9 @@ def read_terrain_usd(path: str | Path) -> Terrain:
     heights = np.array(get("heights"), dtype=np.float32)
     if heights.size != ny * nx:
         raise TerrainFileError(f"{path}: {heights.size} heights stored for a {ny} x {nx} grid; {hint}")
+    bad = int((~np.isfinite(heights)).sum())
+    if bad:
+        raise TerrainFileError(f"{path}: {bad} of {heights.size} heights are not finite (NaN or inf); {hint}")
     levels, columns = int(get("levelCount")), int(get("columnCount"))
     origins, cell_levels, cell_types = _read_spawns(stage, path, levels, columns, hint)
     labels = tuple(str(label) for label in get("segmentLabels"))

@@ -145,3 +145,21 @@ def test_cli_bad_output_extension_exits_2(tmp_path, capsys):
         main([str(tmp_path / "t.json")])
     assert exit_info.value.code == 2
     assert ".usda" in capsys.readouterr().err
+
+
+def test_nan_heights_are_refused_with_one_line_and_no_run_folder(tmp_path, terrain, capsys):
+    import dataclasses
+
+    from slr_warp.cli.train import main as train_main
+
+    heights = terrain.heights.copy()
+    heights[1, 2] = np.nan
+    heights[3, 4] = np.inf
+    path = write_terrain_usd(dataclasses.replace(terrain, heights=heights), tmp_path / "bad.usda")
+    with pytest.raises(TerrainFileError, match="2 of .* heights are not finite"):
+        read_terrain_usd(path)
+    run = tmp_path / "runs" / "bad"
+    code = train_main(["--device", "cpu", "--num-envs", "2", "--terrain", str(path), "--log-dir", str(run)])
+    err = capsys.readouterr().err
+    assert code == 2 and "heights are not finite" in err and len(err.strip().splitlines()) == 1
+    assert not run.exists() and not (tmp_path / "runs").exists()

@@ -188,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
         except ckpt.CheckpointError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-    problem = unwritable(log_dir)
+    problem = unwritable(log_dir, keep=False)  # the runner makes the folder once training starts
     if problem:
         print(f"error: cannot write the run to '{log_dir}': {problem}", file=sys.stderr)
         return 2
@@ -206,6 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     except TerrainSpecError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("stopped while building the environment: nothing was written", file=sys.stderr)
+        return 130
     runner = OnPolicyRunner(env, cfg, log_dir, distributed=distributed)
     if args.resume:
         try:
