@@ -240,3 +240,15 @@ def test_eval_reports_a_subcommand_flag_with_that_subcommand_usage(capsys):
     assert eval_main(["velocity", "x.pt", "--bogus"]) == 2
     err = capsys.readouterr().err
     assert "usage: slr-eval velocity" in err and "slr-eval velocity: error: unrecognized arguments: --bogus" in err
+
+
+def test_warp_starts_without_the_no_driver_warning_but_keeps_other_output():
+    import subprocess
+    import sys
+
+    code = ("import sys; from slr_warp.envs.device import hide_warp_messages; hide_warp_messages(); "
+            "import warp as wp; print('devices', wp.get_devices()); print('own line', file=sys.stderr)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "devices" in done.stdout and "own line" in done.stderr
+    assert "Could not find or load the NVIDIA CUDA driver" not in done.stderr

@@ -50,6 +50,36 @@ def hide_warp_messages() -> None:
     import logging
 
     wp.config.log_level = logging.WARNING
+    _init_without_driver_warning()
+
+
+NO_DRIVER_WARNING = "Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
+"""What Warp's native library prints on every start on a machine without a GPU (where
+:func:`resolve_device` explains a ``--device cuda`` itself)."""
+
+
+def _init_without_driver_warning() -> None:
+    """Start Warp with its native stderr passed on, less the no-driver line."""
+    import os
+    import sys
+    import tempfile
+
+    context = getattr(getattr(wp, "_src", None), "context", None)
+    if context is None or getattr(context, "runtime", None) is not None:  # unknown layout, or started
+        return
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as caught:
+        os.dup2(caught.fileno(), 2)
+        try:
+            wp.init()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            caught.seek(0)
+            text = caught.read().decode(errors="replace")
+    kept = [line for line in text.splitlines(keepends=True) if not line.startswith(NO_DRIVER_WARNING)]
+    sys.stderr.write("".join(kept))
 
 
 _WARP_STREAMS: dict = {}
