@@ -64,3 +64,15 @@ def test_temporaries_of_a_killed_save_are_removed_when_training_starts(tmp_path)
     make_runner(cfg, run).learn(1)
     assert not stale.exists() and keep.read_text() == "mine"
     assert not list(run.glob("*.tmp"))
+
+
+def test_checkpoints_get_the_mode_a_plain_file_gets(checkpoint, tmp_path):
+    import os
+    import stat
+
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    mode = stat.S_IMODE(os.stat(plain).st_mode)  # 0o644 under the usual umask 022
+    assert stat.S_IMODE(os.stat(checkpoint).st_mode) == mode
+    ckpt.write_text_atomic(tmp_path / "config.json", "{}")
+    assert stat.S_IMODE(os.stat(tmp_path / "config.json").st_mode) == mode
