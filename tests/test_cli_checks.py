@@ -252,3 +252,37 @@ def test_warp_starts_without_the_no_driver_warning_but_keeps_other_output():
     assert done.returncode == 0, done.stderr
     assert "devices" in done.stdout and "own line" in done.stderr
     assert "Could not find or load the NVIDIA CUDA driver" not in done.stderr
+
+
+def test_a_slow_start_is_explained_and_a_quick_one_is_silent(capsys):
+    import time
+
+    from slr_warp.envs.device import compile_notice
+
+    with compile_notice(after_s=0.05):
+        time.sleep(0.3)
+    err = capsys.readouterr().err
+    assert "compiles its Warp kernels" in err and "started in" in err
+    with compile_notice(after_s=5.0):
+        pass
+    assert capsys.readouterr().err == ""
+
+
+def test_evaluation_loops_draw_progress_only_when_a_command_asks():
+    import io
+
+    from rich.console import Console
+
+    from slr_warp.evaluation import progress as progress_module
+
+    with progress_module.progress("quiet loop", 3) as advance:
+        advance(1)  # library use: nothing drawn, nothing fails
+    out = io.StringIO()
+    progress_module.show_progress(Console(file=out, force_terminal=True, width=100))
+    try:
+        with progress_module.progress("velocity tracking", 4) as advance:
+            for _ in range(4):
+                advance(1)
+    finally:
+        progress_module._console = None
+    assert "velocity tracking" in out.getvalue()

@@ -364,6 +364,9 @@ def main(argv: list[str] | None = None) -> int:
         from slr_warp.envs.device import hide_warp_messages
 
         hide_warp_messages()
+    from slr_warp.evaluation.progress import show_progress
+
+    show_progress()
     errors = _input_errors()
     try:
         if hasattr(args, "device"):

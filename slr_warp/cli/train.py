@@ -201,8 +201,11 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.manual_seed(cfg.seed + rank)  # parameters come from rank 0; actions differ per rank
+    from slr_warp.envs.device import compile_notice
+
     try:
-        env = make_env(cfg, device, seed_offset=rank)
+        with compile_notice():
+            env = make_env(cfg, device, seed_offset=rank)
     except TerrainSpecError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import warp as wp
 
 from slr_warp.envs.config import CUDA_STREAMS
@@ -51,6 +53,29 @@ def hide_warp_messages() -> None:
 
     wp.config.log_level = logging.WARNING
     _init_without_driver_warning()
+
+
+@contextlib.contextmanager
+def compile_notice(after_s: float = 15.0):
+    """Inside the block (building an environment), say on stderr once ``after_s`` seconds have
+    passed that the Warp kernels are being compiled, since Warp's own lines are hidden."""
+    import sys
+    import threading
+    import time
+
+    start = time.monotonic()
+    timer = threading.Timer(after_s, lambda: print(
+        f"still starting after {after_s:.0f} s: the first run of this code on a machine compiles its Warp kernels "
+        "(1-3 min on a CPU, about 2.5 min on a GPU; later runs load them from Warp's kernel cache, and "
+        "slr-precompile fills it beforehand)...", file=sys.stderr, flush=True))
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+        if time.monotonic() - start > after_s:
+            print(f"started in {time.monotonic() - start:.0f} s", file=sys.stderr, flush=True)
 
 
 NO_DRIVER_WARNING = "Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"

@@ -19,6 +19,7 @@ import torch
 
 from slr_warp.evaluation.loading import EvaluationError, LoadedActor, load_actor, require_latent
 from slr_warp.evaluation.plotting import new_figure, save_figure
+from slr_warp.evaluation.progress import progress
 from slr_warp.evaluation.rollout import duration_steps, evaluation_config, straight_walk_config
 
 __all__ = ["LatentProtocol", "analyse_latent", "plot_latent", "record_course", "segment_index", "tsne_embed"]
@@ -90,8 +91,10 @@ def record_course(actor: LoadedActor, protocol: LatentProtocol, device: str = "c
     active = torch.ones(env.num_envs, dtype=torch.bool, device=env.obs_t.device)
     z_parts, step_parts, env_parts, x_parts = [], [], [], []
     env_ids = torch.arange(env.num_envs, device=active.device)
-    with torch.inference_mode():
-        for step in range(duration_steps(limit, cfg.policy_dt)):
+    total = duration_steps(limit, cfg.policy_dt)
+    with torch.inference_mode(), progress("analysis course", total) as advance:
+        for step in range(total):
+            advance(1)
             active &= (base_pos[:, 0] <= end_x) & (base_pos[:, 1].abs() <= half_width)
             if not bool(active.any()):
                 break

@@ -17,6 +17,7 @@ import torch
 
 from slr_warp.evaluation.loading import LoadedActor, load_actor
 from slr_warp.evaluation.metrics import markdown_table
+from slr_warp.evaluation.progress import progress
 from slr_warp.evaluation.reporting import rename_columns
 from slr_warp.evaluation.rollout import duration_steps, evaluation_config, straight_walk_config
 from slr_warp.evaluation.terrain_metrics import TrialTracker, highest_step, summarize_trials
@@ -76,11 +77,12 @@ def run_trials(actor: LoadedActor, suite: TestTerrain, protocol: TerrainProtocol
     env.reset()
     base_pos = _base_position_view(env)
     steps = duration_steps(protocol.time_limit_s, cfg.policy_dt)
-    with torch.inference_mode():
+    with torch.inference_mode(), progress(f"terrain tests ({len(tracks)} tracks x {protocol.trials})", steps) as advance:
         for step in range(steps):
             _, _, done, _ = env.step(actor.act(env.obs_t, env.history_t))
             # done = fall or diverged (no time-out: the episode outlasts the time limit)
             tracker.update(base_pos, done, (step + 1) * cfg.policy_dt)
+            advance(1)
             if not bool(tracker.active.any()):
                 break
     outcomes = tracker.outcomes()

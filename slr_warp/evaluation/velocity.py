@@ -23,6 +23,7 @@ from torch import Tensor
 
 from slr_warp.evaluation.loading import EvaluationError, LoadedActor, load_actor
 from slr_warp.evaluation.metrics import TrackingErrorAccumulator, TrackingErrors, aggregate_seeds, markdown_table
+from slr_warp.evaluation.progress import progress
 from slr_warp.evaluation.reporting import range_label, rename_columns
 from slr_warp.evaluation.rollout import duration_steps, evaluation_config, scripted_commands_config, set_commands
 
@@ -85,7 +86,7 @@ def track_velocity(env, actor: LoadedActor, commands: Tensor, hold_steps: int, s
     accumulator = TrackingErrorAccumulator(n, device)
     falls = torch.zeros(n, dtype=torch.int64, device=device)
     env.reset()
-    with torch.inference_mode():
+    with torch.inference_mode(), progress("velocity tracking", len(commands) * hold_steps) as advance:
         for k, window in enumerate(commands):
             command = window.to(device)
             set_commands(env, command)
@@ -103,6 +104,7 @@ def track_velocity(env, actor: LoadedActor, commands: Tensor, hold_steps: int, s
                 if bool(ended.any()):
                     falls += info["terminated"].long()
                     set_commands(env, command, ended)
+                advance(1)
     return accumulator.result(), falls
 
 
