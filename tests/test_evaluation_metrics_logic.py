@@ -250,3 +250,18 @@ def test_smooth_and_run_argument():
     np.testing.assert_allclose(smooth(np.array([1.0, 3.0, np.nan, 5.0]), 2), [1.0, 2.0, 3.0, 5.0])
     assert parse_run_argument("slr=runs/a") == ("slr", __import__("pathlib").Path("runs/a"))
     assert parse_run_argument("runs/a")[0] is None
+
+
+def test_velocity_report_gives_both_lvte_conventions():
+    from slr_warp.evaluation.metrics import TrackingErrors
+    from slr_warp.evaluation.velocity import VelocityProtocol, _summary, velocity_table
+
+    one = TrackingErrors.from_sums(torch.tensor([0.6, 0.2]), torch.tensor([0.1, 0.1]), torch.tensor([2, 2]))
+    two = TrackingErrors.from_sums(torch.tensor([0.2, 0.2]), torch.tensor([0.1, 0.1]), torch.tensor([2, 2]))
+    runs = [{"falls": 0, "valid_samples": 4, "standing_lvte": 0.6, "standing_avte": 0.3}] * 2
+    out = _summary([one, two], runs, VelocityProtocol(num_envs=2, commands_per_env=1))
+    # by hand: LVTE per run 0.8 / 4 = 0.2 and 0.4 / 4 = 0.1; per component half of each
+    assert out["lvte_mean"] == pytest.approx(0.15) and out["lvte_component_mean"] == pytest.approx(0.075)
+    assert out["lvte_component_std"] == pytest.approx(0.025)
+    table = velocity_table({"label": "slr", "results": {"[-1, 1]": out}})
+    assert "LVTE per component (= LVTE / 2)" in table and "0.075 ± 0.025" in table

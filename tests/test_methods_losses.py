@@ -56,7 +56,7 @@ def batch_with(extras, dones=None, size=3) -> Batch:
 
 # ---------------------------------------------------------------- explicit
 def test_explicit_mse_by_hand_masks_stale_privileged_columns():
-    ppo, _ = build_algorithm_and_spec(small_cfg("explicit", explicit=ExplicitConfig(hidden_dims=(16,), coef=2.0)), O, A, H)
+    ppo, _ = build_algorithm_and_spec(small_cfg("explicit", explicit=ExplicitConfig(hidden_dims=(16,), coef=2.0, targets=("base_lin_vel", "privileged"))), O, A, H)
     block = ppo.policy.blocks["explicit"]
     estimate = torch.zeros(13)
     estimate[0] = 1.0  # v~_x = 1, everything else 0
@@ -180,7 +180,7 @@ def fill(ppo, storage, spec, seed=0):
 
 EXPECTED_LOGS = {
     "implicit": {"implicit/student", "implicit/regularization", "implicit/valid_fraction"},
-    "explicit": {"explicit/mse", "explicit/mse_base_lin_vel", "explicit/mse_privileged"},
+    "explicit": {"explicit/mse", "explicit/mse_privileged"},
     "him": {"him/velocity", "him/swap", "him/valid_fraction"},
 }
 SLR_LOGS = {"slr/triplet", "slr/positive_distance", "slr/negative_distance", "slr/valid_fraction"}

@@ -19,9 +19,9 @@ from tiny_configs import SMALL
 O, A, H, B = 45, 12, 10, 6
 COMPOSITE = ("implicit", "explicit", "slr_explicit", "slr_implicit", "him")
 # deployed latent size: slr 4, implicit 8, explicit 3 + 10, him 3 + 16
-LATENT = {"implicit": 8, "explicit": 13, "slr_explicit": 17, "slr_implicit": 12, "him": 19}
+LATENT = {"implicit": 8, "explicit": 10, "slr_explicit": 14, "slr_implicit": 12, "him": 19}
 # critic input beyond o_t: the critic copies of the latents, or HIM's [v, e_t]
-CRITIC_EXTRA = {"implicit": 8, "explicit": 13, "slr_explicit": 17, "slr_implicit": 12, "him": 13}
+CRITIC_EXTRA = {"implicit": 8, "explicit": 10, "slr_explicit": 14, "slr_implicit": 12, "him": 13}
 
 
 def small_cfg(method: str, **sections) -> AlgorithmConfig:

@@ -37,10 +37,22 @@ def make_runner(cfg, log_dir):
 
 def test_every_method_is_registered():
     assert set(ALGORITHMS) == {
-        "ppo", "slr", "slr-released", "implicit", "explicit", "slr_explicit", "slr_implicit", "him"
+        "ppo", "slr", "slr-released", "implicit", "explicit", "explicit-velocity", "slr_explicit", "slr_implicit",
+        "him",
     }
     for name, build in ALGORITHMS.items():
-        assert build().method == name.replace("-released", "")
+        assert build().method == name.replace("-released", "").replace("-velocity", "")
+
+
+def test_baselines_default_to_the_papers_inputs():
+    # the paper's explicit method estimates e_t alone; the velocity variant is a named option
+    assert ALGORITHMS["explicit"]().explicit.targets == ("privileged",)
+    assert ALGORITHMS["slr_explicit"]().explicit.targets == ("privileged",)
+    assert ALGORITHMS["explicit-velocity"]().explicit.targets == ("base_lin_vel", "privileged")
+    # HIM's released configs give the critic the height scan; the env then measures it
+    him = train_config("him", num_envs=4)
+    assert him.algorithm.privileged.critic_height_scan and him.env.height_scan
+    assert not train_config("slr", num_envs=4).env.height_scan
 
 
 def test_every_config_round_trips_through_json():
@@ -122,12 +134,10 @@ def test_checkpoint_loads_for_evaluation_and_export_ignores_privileged_state(tmp
 
 
 def test_him_critic_with_height_scan(tmp_path):
-    cfg = small_config("him")
-    cfg.algorithm.privileged.critic_height_scan = True
+    cfg = small_config("him", height_scan=False)  # HIM's default critic reads the scan: the env must measure it
     with pytest.raises(ValueError, match="height_scan"):
         make_runner(cfg, tmp_path / "no_scan")
-    cfg = small_config("him", height_scan=True)
-    cfg.algorithm.privileged.critic_height_scan = True
+    cfg = small_config("him")
     runner = make_runner(cfg, tmp_path / "scan")
     assert runner.storage.extras["height_scan"].shape[-1] == 187
     # on a plane at z = 0 every scan point reads ground minus base height: -base_z, the same for

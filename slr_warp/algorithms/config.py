@@ -161,15 +161,16 @@ class ImplicitConfig:
 class ExplicitConfig:
     """Explicit estimator e~ = phi(o^H) regressing ``targets`` (concurrent estimation).
 
-    ``targets`` are concatenated in order; default [base_lin_vel (3), e_t (10)] = 13 values in
-    their physical units (no normalisation). The estimator learns only from
+    ``targets`` are concatenated in order; default e_t alone (10 values, the paper's explicit
+    method), ``("base_lin_vel", "privileged")`` adds the base velocity (13 values, the stronger
+    ``explicit-velocity`` variant); physical units, no normalisation. The estimator learns only from
     ``coef * MSE``; the actor and critic read sg(e~). ``learning_rate`` gives the estimator its
     own Adam group (fixed rate, own gradient clipping at ``max_grad_norm``) so that its
     gradient never shrinks PPO's through the shared clip; ``None`` puts it in PPO's group.
     """
 
     hidden_dims: tuple[int, ...] = (256, 128)
-    targets: tuple[str, ...] = ESTIMATION_TARGETS
+    targets: tuple[str, ...] = ("privileged",)
     coef: float = 1.0
     learning_rate: float | None = 1e-3
     max_grad_norm: float = 1.0
@@ -285,8 +286,15 @@ def implicit_baseline() -> AlgorithmConfig:
 
 
 def explicit_baseline() -> AlgorithmConfig:
-    """Ablation "Explicit": policy on [o_t, sg(e~)], e~ regressing [base_lin_vel, e_t]."""
+    """Ablation "Explicit" (paper): policy on [o_t, sg(e~)], e~ regressing e_t."""
     return AlgorithmConfig(method="explicit", network=paper_network(), ppo=paper_ppo())
+
+
+def explicit_with_velocity() -> AlgorithmConfig:
+    """"Explicit" that also estimates the base velocity: e~ regressing [base_lin_vel, e_t] (a
+    stronger cue than the paper's explicit method; not one of its rows)."""
+    return AlgorithmConfig(method="explicit", network=paper_network(), ppo=paper_ppo(),
+                           explicit=ExplicitConfig(targets=("base_lin_vel", "privileged")))
 
 
 def slr_with_explicit() -> AlgorithmConfig:
@@ -304,5 +312,7 @@ def slr_with_implicit() -> AlgorithmConfig:
 
 
 def him_baseline() -> AlgorithmConfig:
-    """HIM: policy on [o_t, sg(v~), sg(z)], privileged critic on [o_t, v, e_t]."""
-    return AlgorithmConfig(method="him", network=paper_network(), ppo=paper_ppo())
+    """HIM: policy on [o_t, sg(v~), sg(z)], privileged critic on [o_t, v, e_t, height scan]
+    (HIM's released configs give the critic the 187-point height scan)."""
+    return AlgorithmConfig(method="him", network=paper_network(), ppo=paper_ppo(),
+                           privileged=PrivilegedConfig(critic_height_scan=True))

@@ -131,7 +131,8 @@ def report_table(report: dict[str, Any]) -> str:
 
     rows = {algo: {k: v for k, v in entry.items() if k not in ("checkpoints", "velocity")}
             for algo, entry in report["methods"].items()}
-    title = (f"{report['iterations']} iterations x {report['num_envs']} envs on {report['terrain']}, "
+    paper = "" if report["iterations"] == 6000 else " (the paper trains 6000)"
+    title = (f"{report['iterations']} iterations{paper} x {report['num_envs']} envs on {report['terrain']}, "
              f"seeds {report['seeds']} (mean ± std over seeds)")
     return f"{title}\n\n{markdown_table(rows, labels='method')}\n"
 

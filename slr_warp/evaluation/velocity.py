@@ -162,6 +162,11 @@ def evaluate_velocity(paths: Sequence[str | Path], protocol: VelocityProtocol, d
 
 def _summary(errors: list[TrackingErrors], runs: list[dict[str, Any]], protocol: VelocityProtocol) -> dict[str, Any]:
     out = aggregate_seeds(errors)
+    # the paper's "MSE" does not say over what: LVTE is the mean squared norm of the planar error,
+    # the mean over its two components is exactly half of it
+    for stat in ("mean", "std"):
+        value = out[f"lvte_{stat}"]
+        out[f"lvte_component_{stat}"] = None if value is None else value / 2  # None: no valid sample
     for key in ("lvte", "avte"):
         per_env = np.concatenate([getattr(e, f"{key}_per_env") for e in errors])
         per_env = per_env[~np.isnan(per_env)]
@@ -181,8 +186,9 @@ def velocity_table(report: dict[str, Any]) -> str:
     """Markdown table: one row per (label, range); LVTE/AVTE as mean ± std over seeds, the
     per-env spread, standing still's errors and the fall rate."""
     rows = {(report["label"], name): metrics for name, metrics in report["results"].items()}
-    columns = ["lvte", "avte", "lvte_env", "avte_env", "standing_lvte", "standing_avte", "fall_rate", "seed_count"]
+    columns = ["lvte", "lvte_component", "avte", "lvte_env", "avte_env", "standing_lvte", "standing_avte",
+               "fall_rate", "seed_count"]
     table = markdown_table(rows, columns=columns, labels=("method", "command range"))
-    return rename_columns(table, {"lvte_env": "LVTE over envs", "avte_env": "AVTE over envs",
+    return rename_columns(table, {"lvte_component": "LVTE per component (= LVTE / 2)", "lvte_env": "LVTE over envs", "avte_env": "AVTE over envs",
                                   "standing_lvte": "LVTE standing still", "standing_avte": "AVTE standing still",
                                   "fall_rate": "falls per command", "seed_count": "runs"})

@@ -13,6 +13,7 @@ from typing import Any
 from slr_warp.algorithms.config import (
     AlgorithmConfig,
     explicit_baseline,
+    explicit_with_velocity,
     him_baseline,
     implicit_baseline,
     ppo_baseline,
@@ -29,6 +30,7 @@ ALGORITHMS = {
     "ppo": ppo_baseline,
     "implicit": implicit_baseline,
     "explicit": explicit_baseline,
+    "explicit-velocity": explicit_with_velocity,
     "slr_explicit": slr_with_explicit,
     "slr_implicit": slr_with_implicit,
     "him": him_baseline,
@@ -69,13 +71,10 @@ def train_config(algo: str = "slr", num_envs: int = 4096, seed: int = 1, terrain
     """A run with the paper's defaults for method ``algo``."""
     if algo not in ALGORITHMS:
         raise ValueError(f"unknown --algo '{algo}': choose one of {', '.join(ALGORITHMS)}")
-    return TrainConfig(
-        algo=algo,
-        seed=seed,
-        terrain=terrain,
-        env=go2_env(num_envs=num_envs, seed=seed),
-        algorithm=ALGORITHMS[algo](),
-    )
+    algorithm = ALGORITHMS[algo]()
+    env = go2_env(num_envs=num_envs, seed=seed)
+    env.height_scan = algorithm.privileged.critic_height_scan  # the env measures what the critic reads
+    return TrainConfig(algo=algo, seed=seed, terrain=terrain, env=env, algorithm=algorithm)
 
 
 def to_dict(cfg: Any) -> dict:
