@@ -307,3 +307,18 @@ def test_spread_episode_steps_shortens_each_first_episode_by_its_draw():
         assert not info["terminated"].any()  # standing still: only time-outs end episodes here
         first_end[(first_end < 0) & done.bool()] = i + 1
     torch.testing.assert_close(first_end, 20 - start.long())
+
+
+def test_released_termination_ends_episodes_by_time_out_only():
+    from slr_warp.envs.config import TERMINATIONS
+
+    env = make_env(num_envs=2, termination=TERMINATIONS["released"]())
+    env.reset()
+    q = env.state_0.joint_q.numpy().reshape(2, -1)
+    q[0, 2] = 0.12
+    q[0, 3:7] = [1.0, 0.0, 0.0, 0.0]  # upside down on its trunk: tilt pi and a trunk contact
+    wp.copy(env.state_0.joint_q, wp.array(q.ravel(), dtype=float))
+    for _ in range(25):
+        _, _, done, info = env.step(torch.zeros(2, 12))
+        assert not done.any() and not info["terminated"].any()
+    assert TERMINATIONS["paper"]() == go2_env().termination

@@ -177,6 +177,17 @@ def no_randomization() -> RandomizationConfig:
     return cfg
 
 
+def released_termination() -> TerminationConfig:
+    """The released code's episodes: they end by time-out only (no trunk-contact or tilt ending;
+    diverged worlds are still reset)."""
+    return TerminationConfig(base_contact=False, max_tilt_rad=math.pi)
+
+
+TERMINATIONS = {"paper": TerminationConfig, "released": released_termination}
+"""Presets accepted by ``--termination``: ours (trunk contact or a tilt past 1 rad ends an episode,
+see :class:`TerminationConfig`) and the released code's (time-out only)."""
+
+
 def released_randomization() -> RandomizationConfig:
     """The released Go2 code's milder ranges (its ``go2_config.py``), in place of the paper's table A2.
 
