@@ -133,3 +133,15 @@ def test_a_campaign_refuses_another_plan_and_bad_input(tmp_path, capsys):
         CampaignState.open(RunDir(tmp_path / "empty"), None)
     longer = CampaignState.open(RunDir(run), None, extend_to=8)
     assert longer.plan.iterations == 8 and longer.plan.name == "smoke"
+
+
+def test_no_bench_shapes_only_a_new_campaign(tmp_path, capsys):
+    from slr_warp.cli.campaign import _asked_plan, build_parser
+
+    args = build_parser().parse_args([str(tmp_path / "n"), "--budget-s", "5", "--plan", "released", "--no-bench"])
+    plan = _asked_plan(args)
+    assert plan.bench == () and plan.name == "released" and plan.train_args == PLANS["released"]().train_args
+    run = tmp_path / "c"
+    CampaignState.open(RunDir(run), smoke()).save()
+    assert main([str(run), "--no-bench", "--budget-s", "60", "--device", "cpu"]) == 2
+    assert "--no-bench only shapes a new campaign" in capsys.readouterr().err

@@ -33,6 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-envs", type=int, default=None, help="a new campaign's envs (default: the plan's 4096)")
     p.add_argument("--iterations", type=int, default=None,
                    help="the last training iteration (default: the plan's); a later call may raise it")
+    p.add_argument("--no-bench", action="store_true",
+                   help="a new campaign without the throughput benchmark (e.g. a CPU run, where it says little)")
     p.add_argument("--reserve-s", type=float, default=10.0,
                    help="seconds kept at the end of the budget for the summary (default 10)")
     p.add_argument("--verbose", action="store_true", help="keep Warp's start-up and kernel-loading messages")
@@ -57,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
 
     run_dir = RunDir(Path(args.run_dir))
     new = not run_dir.state.is_file()
+    if args.no_bench and not new:
+        print(f"error: --no-bench only shapes a new campaign; {run_dir.root} already holds one", file=sys.stderr)
+        return 2
     asked = _asked_plan(args) if new or args.plan else None
     try:
         state = CampaignState.open(run_dir, asked, extend_to=args.iterations)
@@ -101,6 +106,8 @@ def _asked_plan(args: argparse.Namespace):
     """``--plan`` (default paper) with the seed, env count and iteration flags."""
     changes = {k: v for k, v in (("seed", args.seed), ("num_envs", args.num_envs), ("iterations", args.iterations))
                if v is not None}
+    if args.no_bench:
+        changes["bench"] = ()
     return dataclasses.replace(PLANS[args.plan or "paper"](), **changes)
 
 
