@@ -89,6 +89,21 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--seed", type=int, default=1)
     pl.add_argument("--spacing", type=float, default=2.0, help="distance between robots on a plane [m]")
 
+    vi = sub.add_parser("video", help="render the policy walking to an MP4 or GIF (MuJoCo, headless)",
+                        allow_abbrev=False)
+    vi.add_argument("policy", help="checkpoint or exported TorchScript policy (.pt)")
+    vi.add_argument("--device", default="cpu", help="where the policy and the env run (default: cpu)")
+    vi.add_argument("--out", default=None, help=".mp4 or .gif (default: <policy folder>/walk.mp4)")
+    vi.add_argument("--robots", type=int, default=1, help="robots drawn side by side")
+    vi.add_argument("--terrain", default="plane", help="plane, a preset (flat, rough, all-types, analysis), "
+                                                      "'tests' (the terrain-test tracks) or a .usda scene")
+    vi.add_argument("--command", action="append", default=None, metavar="VX,VY,YAW:SECONDS",
+                    help="command segment (repeatable), e.g. 0.5,0,0:4; default: walk, turn, side-step, stand")
+    vi.add_argument("--width", type=int, default=640, help="width of one robot's picture [px]")
+    vi.add_argument("--height", type=int, default=480, help="height [px]")
+    vi.add_argument("--fps", type=int, default=25)
+    vi.add_argument("--seed", type=int, default=1)
+
     s = sub.add_parser("sim2sim", help="run the exported ONNX policy in plain MuJoCo", allow_abbrev=False)
     s.add_argument("policy", help="policy.onnx (with policy.json beside it) or a checkpoint to export first")
     s.add_argument("--metadata", default=None, help="metadata JSON (default: beside the .onnx)")
@@ -185,6 +200,19 @@ def _play(args: argparse.Namespace) -> None:
     _print_report({"usd": out})
 
 
+def _video(args: argparse.Namespace) -> None:
+    from slr_warp.evaluation.play import DEFAULT_SCRIPT, parse_segment
+    from slr_warp.evaluation.video import VideoProtocol, record_video
+
+    script = tuple(parse_segment(text) for text in args.command) if args.command else DEFAULT_SCRIPT
+    out = Path(args.out) if args.out else Path(args.policy).resolve().parent / "walk.mp4"
+    protocol = VideoProtocol(robots=args.robots, width=args.width, height=args.height, fps=args.fps)
+    summary = record_video(args.policy, out, script, protocol, args.terrain, args.device, args.seed)
+    print(f"wrote {summary['frames']} frames at {summary['fps']:g} fps ({summary['size'][0]} x {summary['size'][1]} px), "
+          f"falls per robot {summary['falls']}, base moved {', '.join(f'{m:.2f}' for m in summary['base_moved_m'])} m")
+    _print_report({"video": out})
+
+
 def _sim2sim(args: argparse.Namespace) -> None:
     from slr_warp.evaluation.loading import EvaluationError, is_torchscript
     from slr_warp.evaluation.sim2sim import Sim2SimProtocol, run_sim2sim
@@ -228,7 +256,7 @@ def _sim2sim_command(text: str) -> tuple[float, float, float]:
 
 
 COMMANDS = {"velocity": _velocity, "terrain": _terrain, "latent": _latent, "curves": _curves,
-            "export": _export, "play": _play, "sim2sim": _sim2sim}
+            "export": _export, "play": _play, "video": _video, "sim2sim": _sim2sim}
 
 
 def _input_errors() -> tuple[type[BaseException], ...]:
@@ -243,7 +271,8 @@ def _input_errors() -> tuple[type[BaseException], ...]:
 NUMBER_RULES = {
     "num_envs": ">=1", "commands_per_env": ">=1", "hold": ">0", "settle": ">=0", "ranges": ">0", "trials": ">=1",
     "speed": ">0", "time_limit": ">0", "spawn_offset": ">=0", "horizontal_scale": ">0", "max_points": ">=1",
-    "perplexity": ">0", "smooth": ">=1", "spacing": ">0", "duration": ">0",
+    "perplexity": ">0", "smooth": ">=1", "spacing": ">0", "duration": ">0", "robots": ">=1", "width": ">=16",
+    "height": ">=16", "fps": ">=1",
 }
 
 
@@ -311,6 +340,24 @@ def _play_problems(args: argparse.Namespace) -> list[str]:
     return problems
 
 
+def _video_problems(args: argparse.Namespace) -> list[str]:
+    from slr_warp.cli.checks import input_problems
+    from slr_warp.evaluation.command_script import parse_segment
+    from slr_warp.terrains.config import spec_problem
+
+    problems = input_problems({"policy file": args.policy}, want="torch file")
+    if args.out and not args.out.lower().endswith((".mp4", ".gif")):
+        problems.append(f"--out {args.out!r}: the video is written as .mp4 or .gif")
+    if args.terrain != "tests" and (terrain_problem := spec_problem(args.terrain)):
+        problems.append(f"{terrain_problem} (or tests: the terrain-test tracks)")
+    for text in args.command or ():
+        try:
+            parse_segment(text)
+        except ValueError as exc:
+            problems.append(f"--command: {exc}")
+    return problems
+
+
 def _sim2sim_problems(args: argparse.Namespace) -> list[str]:
     from slr_warp.cli.checks import input_problems
 
@@ -325,7 +372,7 @@ def _sim2sim_problems(args: argparse.Namespace) -> list[str]:
 # subcommand -> the checks of its inputs and option values
 INPUT_CHECKS = {"velocity": _velocity_problems, "terrain": _terrain_problems, "latent": _checkpoint_problems,
                 "export": _checkpoint_problems, "curves": _curves_problems, "play": _play_problems,
-                "sim2sim": _sim2sim_problems}
+                "video": _video_problems, "sim2sim": _sim2sim_problems}
 
 
 def _input_problems(args: argparse.Namespace) -> list[str]:
