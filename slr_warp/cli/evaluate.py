@@ -322,14 +322,17 @@ def _curves_problems(args: argparse.Namespace) -> list[str]:
     return problems
 
 
-def _play_problems(args: argparse.Namespace) -> list[str]:
+def _rollout_problems(args: argparse.Namespace, suffixes: tuple[str, ...], what: str) -> list[str]:
+    """The checks of ``play`` and ``video``: the policy file, ``--out``'s suffix, the terrain, the
+    command segments."""
     from slr_warp.cli.checks import input_problems
     from slr_warp.evaluation.command_script import parse_segment
     from slr_warp.terrains.config import spec_problem
 
     problems = input_problems({"policy file": args.policy}, want="torch file")
-    if args.out and not args.out.endswith((".usda", ".usdc", ".usd")):
-        problems.append(f"--out {args.out!r}: the recording is a USD file, give a path ending in .usda, .usdc or .usd")
+    if args.out and not args.out.lower().endswith(suffixes):
+        ending = ", ".join(suffixes[:-1]) + " or " + suffixes[-1]
+        problems.append(f"--out {args.out!r}: {what}, give a path ending in {ending}")
     if args.terrain != "tests" and (terrain_problem := spec_problem(args.terrain)):
         problems.append(f"{terrain_problem} (or tests: the terrain-test tracks)")
     for text in args.command or ():
@@ -338,24 +341,14 @@ def _play_problems(args: argparse.Namespace) -> list[str]:
         except ValueError as exc:
             problems.append(f"--command: {exc}")
     return problems
+
+
+def _play_problems(args: argparse.Namespace) -> list[str]:
+    return _rollout_problems(args, (".usda", ".usdc", ".usd"), "the recording is a USD file")
 
 
 def _video_problems(args: argparse.Namespace) -> list[str]:
-    from slr_warp.cli.checks import input_problems
-    from slr_warp.evaluation.command_script import parse_segment
-    from slr_warp.terrains.config import spec_problem
-
-    problems = input_problems({"policy file": args.policy}, want="torch file")
-    if args.out and not args.out.lower().endswith((".mp4", ".gif")):
-        problems.append(f"--out {args.out!r}: the video is written as .mp4 or .gif")
-    if args.terrain != "tests" and (terrain_problem := spec_problem(args.terrain)):
-        problems.append(f"{terrain_problem} (or tests: the terrain-test tracks)")
-    for text in args.command or ():
-        try:
-            parse_segment(text)
-        except ValueError as exc:
-            problems.append(f"--command: {exc}")
-    return problems
+    return _rollout_problems(args, (".mp4", ".gif"), "the video is written as .mp4 or .gif")
 
 
 def _sim2sim_problems(args: argparse.Namespace) -> list[str]:
