@@ -109,6 +109,8 @@ def bench(ctx: StepContext, terrain: str, captured: str) -> bool:
 def quick_eval(ctx: StepContext, iteration: int, checkpoint: Path, writer=None) -> dict[str, Any]:
     """LVTE/AVTE of one checkpoint on flat ground, the plan's quick protocol; written to
     ``results/quick_eval/it_N.json``, the state and (with ``writer``) TensorBoard."""
+    import torch
+
     from slr_warp.evaluation.metrics import to_jsonable
     from slr_warp.evaluation.reporting import range_label
     from slr_warp.evaluation.velocity import VelocityProtocol, evaluate_velocity
@@ -117,8 +119,6 @@ def quick_eval(ctx: StepContext, iteration: int, checkpoint: Path, writer=None) 
     protocol = VelocityProtocol(num_envs=plan.quick_eval_envs, ranges=(plan.quick_eval_range,), seeds=(1,),
                                 commands_per_env=plan.quick_eval_commands, hold_s=plan.quick_eval_hold_s,
                                 settle_s=plan.quick_eval_settle_s)
-    import torch
-
     start = time.monotonic()
     cuda = [torch.device(ctx.device).index or 0] if ctx.device.startswith("cuda") else []
     with torch.random.fork_rng(devices=cuda):  # the training run's random streams stay as they were
