@@ -73,8 +73,11 @@ class NonFiniteGuard:
                     copy.copy_(source)
 
     def finite(self, losses: Mapping[str, float]) -> bool:
-        """True when every logged loss and every parameter is finite."""
-        if not all(math.isfinite(v) for v in losses.values() if isinstance(v, float)):
+        """True when every logged loss and every parameter is finite. With several processes
+        only the parameters decide (they are the same on every rank; the logged losses are each
+        rank's own), so that all ranks keep or roll back together."""
+        local = getattr(self.alg, "distributed", None) is None
+        if local and not all(math.isfinite(v) for v in losses.values() if isinstance(v, float)):
             return False
         params = [p for p in self.alg.policy.parameters()]
         return bool(torch.stack([torch.isfinite(p).all() for p in params]).all()) if params else True
