@@ -9,9 +9,10 @@ from rich.console import Console
 
 from slr_warp.campaign import steps
 from slr_warp.campaign.plans import PLANS, plan_from_dict, plan_problems, smoke
-from slr_warp.campaign.state import CampaignState, PlanMismatch, RunDir, checkpoints
+from slr_warp.campaign.state import CampaignState, PlanMismatch, RunDir
 from slr_warp.cli.campaign import main
 from slr_warp.evaluation.velocity import sample_commands
+from slr_warp.runners.checkpoint import checkpoints_by_iteration as checkpoints
 
 
 class _SpentAt(steps.Budget):

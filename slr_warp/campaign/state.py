@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import re
 import time
 from pathlib import Path
 from typing import Any
@@ -24,10 +23,7 @@ from typing import Any
 from slr_warp.campaign.plans import Plan, plan_from_dict
 from slr_warp.runners.checkpoint import write_text_atomic
 
-__all__ = ["CampaignState", "PlanMismatch", "RunDir", "checkpoints"]
-
-_CHECKPOINT = re.compile(r"model_(\d+)\.pt$")
-
+__all__ = ["CampaignState", "PlanMismatch", "RunDir"]
 
 class PlanMismatch(ValueError):
     """A call asks for another plan than the one the folder's campaign runs."""
@@ -58,17 +54,6 @@ class RunDir:
     @property
     def exported(self) -> Path:
         return self.root / "exported"
-
-
-def checkpoints(folder: Path) -> dict[int, Path]:
-    """``{iteration: path}`` of the ``model_N.pt`` files in ``folder`` (empty if none)."""
-    found = {}
-    if folder.is_dir():
-        for path in folder.iterdir():
-            match = _CHECKPOINT.match(path.name)
-            if match and path.is_file():
-                found[int(match.group(1))] = path
-    return dict(sorted(found.items()))
 
 
 class CampaignState:

@@ -132,20 +132,16 @@ def memory_problem(cfg: TrainConfig, device: str) -> str | None:
 
 def _later_checkpoints(resume: Path, log_dir: Path) -> str | None:
     """Why resuming ``resume`` into ``log_dir`` would overwrite checkpoints of later iterations, or None."""
-    import re
+    from slr_warp.runners.checkpoint import checkpoints_by_iteration
 
-    def iteration(path: Path) -> int | None:
-        match = re.fullmatch(r"model_(\d+)\.pt", path.name)
-        return int(match.group(1)) if match else None
-
-    start = iteration(resume)
-    if start is None or not log_dir.is_dir():
+    started = {path.name: it for it, path in checkpoints_by_iteration(resume.parent).items()}.get(resume.name)
+    if started is None:
         return None
-    later = sorted((it, p.name) for p in log_dir.glob("model_*.pt") if (it := iteration(p)) is not None and it > start)
+    later = [path for it, path in checkpoints_by_iteration(log_dir).items() if it > started]
     if not later:
         return None
-    return (f"{log_dir} holds later checkpoints ({later[-1][1]}): resuming {resume.name} there would overwrite "
-            f"them; pass --log-dir NEW_FOLDER to branch off from {resume.name}, or --resume {log_dir / later[-1][1]}")
+    return (f"{log_dir} holds later checkpoints ({later[-1].name}): resuming {resume.name} there would overwrite "
+            f"them; pass --log-dir NEW_FOLDER to branch off from {resume.name}, or --resume {later[-1]}")
 
 
 def main(argv: list[str] | None = None) -> int:

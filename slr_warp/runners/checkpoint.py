@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 import zipfile
 from pathlib import Path
@@ -12,6 +13,21 @@ from typing import Any
 import torch
 
 from slr_warp.runners.config import config_differences, to_dict, train_config
+
+
+_CHECKPOINT_NAME = re.compile(r"model_(\d+)\.pt")
+
+
+def checkpoints_by_iteration(folder: Path) -> dict[int, Path]:
+    """``{iteration: path}`` of the ``model_N.pt`` files in ``folder``, in iteration order (empty
+    if none or no such folder)."""
+    found = {}
+    if Path(folder).is_dir():
+        for path in Path(folder).iterdir():
+            match = _CHECKPOINT_NAME.fullmatch(path.name)
+            if match and path.is_file():
+                found[int(match.group(1))] = path
+    return dict(sorted(found.items()))
 
 
 class CheckpointError(ValueError):

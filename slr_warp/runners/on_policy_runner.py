@@ -134,8 +134,8 @@ class OnPolicyRunner:
             self._loop(num_iterations, history, start, first, last, steps_per_iteration, after_iteration, stop)
         except KeyboardInterrupt:
             if self.is_main:
-                held = sorted(self.log_dir.glob("model_*.pt"), key=lambda p: p.stat().st_mtime)
-                newest = f"the newest is {held[-1].name}" if held else "none was written"
+                held = ckpt.checkpoints_by_iteration(self.log_dir)
+                newest = f"the newest is {held[max(held)].name}" if held else "none was written"
                 self.console.print(f"stopped at once during iteration {self.iteration + 1}: no checkpoint written "
                                    f"({newest})")
         if self.is_main:
