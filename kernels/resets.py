@@ -114,8 +114,10 @@ def reset_state_kernel(
     spawn_origin: wp.array[wp.vec3],
     default_joint_pos: wp.array[float],
     spawn_height: float,
+    spawn_height_jitter: float,
     xy_offset: float,
     randomize_yaw: int,
+    random_orientation: int,
     joint_pos_factor: wp.vec2,
     base_lin_vel: float,
     base_ang_vel: float,
@@ -131,9 +133,12 @@ def reset_state_kernel(
 ):
     """Write a fresh randomised initial state into the worlds with ``done != 0``; dim num_envs.
 
-    Base at ``spawn_origin + (U(-o, o), U(-o, o), spawn_height)`` with a uniform yaw; joints at the
-    default pose times U(joint_pos_factor); base velocities uniform in +/- the given bounds, joint
-    velocities zero. ``world_mask`` (num_envs + 1) marks the reset worlds for the solver's buffer
+    Base at ``spawn_origin + (U(-o, o), U(-o, o), spawn_height + U(0, spawn_height_jitter))`` with a
+    uniform yaw, or with ``random_orientation`` an orientation uniform over all rotations (Shoemake's
+    method; the robot may start on its side or back); joints at the default pose times
+    U(joint_pos_factor); base velocities uniform in +/- the given bounds, joint velocities zero.
+    Draws for the jitter and the orientation are taken only when they are on, so that runs without
+    them see the same random numbers as before. ``world_mask`` (num_envs + 1) marks the reset worlds for the solver's buffer
     reset; its last entry (the global world) stays false.
     """
     env = wp.tid()
@@ -148,10 +153,20 @@ def reset_state_kernel(
     joint_q[c + 0] = origin[0] + wp.randf(rng, -xy_offset, xy_offset)
     joint_q[c + 1] = origin[1] + wp.randf(rng, -xy_offset, xy_offset)
     joint_q[c + 2] = origin[2] + spawn_height
-    yaw = float(0.0)
-    if randomize_yaw != 0:
-        yaw = wp.randf(rng, -wp.pi, wp.pi)
-    q = wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), yaw)
+    if spawn_height_jitter > 0.0:
+        joint_q[c + 2] += wp.randf(rng, 0.0, spawn_height_jitter)
+    q = wp.quat_identity()
+    if random_orientation != 0:
+        u1 = wp.randf(rng)
+        a = 2.0 * wp.pi * wp.randf(rng)
+        b = 2.0 * wp.pi * wp.randf(rng)
+        q = wp.quat(wp.sqrt(1.0 - u1) * wp.sin(a), wp.sqrt(1.0 - u1) * wp.cos(a), wp.sqrt(u1) * wp.sin(b),
+                    wp.sqrt(u1) * wp.cos(b))
+    else:
+        yaw = float(0.0)
+        if randomize_yaw != 0:
+            yaw = wp.randf(rng, -wp.pi, wp.pi)
+        q = wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), yaw)
     joint_q[c + 3] = q[0]
     joint_q[c + 4] = q[1]
     joint_q[c + 5] = q[2]

@@ -322,3 +322,28 @@ def test_released_termination_ends_episodes_by_time_out_only():
         _, _, done, info = env.step(torch.zeros(2, 12))
         assert not done.any() and not info["terminated"].any()
     assert TERMINATIONS["paper"]() == go2_env().termination
+
+
+def test_released_spawn_starts_robots_in_any_orientation_and_needs_the_released_termination():
+    from slr_warp.cli.train import ConfigError, build_parser, config_from_args
+    from slr_warp.envs.config import SPAWNS, TERMINATIONS, validate
+
+    assert SPAWNS["paper"]() == go2_env().init_state and not go2_env().init_state.random_orientation
+    spawn = dataclasses.replace(SPAWNS["released"](), joint_pos_factor=(1.0, 1.0))
+    env = make_env(num_envs=16, termination=TERMINATIONS["released"](), init_state=spawn)
+    env.reset()
+    up = -env.projected_gravity.numpy()[:, 2]  # body z . world z
+    assert up.min() < 0.0 < up.max() and (up < 0.9).sum() >= 8  # most robots start far from upright
+    h = env.base_pos.numpy()[:, 2] - env.spawn_origin.numpy()[:, 2]
+    assert np.all(h >= 0.42 - 1e-5) and np.all(h <= 0.62 + 1e-5) and np.ptp(h) > 0.05
+    # evaluation always starts upright at the nominal height
+    ev = go2_eval_env(dataclasses.replace(go2_env(), init_state=SPAWNS["released"](),
+                                          termination=TERMINATIONS["released"]()))
+    assert not ev.init_state.random_orientation and ev.init_state.spawn_height_jitter == 0.0
+    with pytest.raises(ValueError, match="--termination released"):
+        validate(dataclasses.replace(go2_env(), init_state=SPAWNS["released"]()))
+    parse = build_parser().parse_args
+    with pytest.raises(ConfigError, match="77% of the robots"):
+        config_from_args(parse(["--spawn", "released", "--num-envs", "4"]))
+    cfg = config_from_args(parse(["--spawn", "released", "--termination", "released", "--num-envs", "4"]))
+    assert cfg.env.init_state == SPAWNS["released"]()

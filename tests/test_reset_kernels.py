@@ -90,7 +90,7 @@ def run_reset(done, origin, counter=0, seed=1, factor=(0.5, 1.5), lin_vel=0.5, a
         reset_k.reset_state_kernel, dim=n,
         inputs=[
             wp.array(np.array(done, np.int32), dtype=wp.int32), wp.array(origin, dtype=wp.vec3), wp.array(default),
-            0.42, 1.0, 1, wp.vec2(*factor), lin_vel, ang_vel, COORD, DOF, seed, wp.array([counter], dtype=int),
+            0.42, 0.0, 1.0, 1, 0, wp.vec2(*factor), lin_vel, ang_vel, COORD, DOF, seed, wp.array([counter], dtype=int),
         ],
         outputs=[joint_q, joint_qd, steps, mask], device="cpu",
     )
@@ -223,3 +223,38 @@ def test_spread_episode_steps_are_uniform_reproducible_and_per_world():
     assert (spread(n, 8, max_steps) != steps).mean() > 0.9  # another seed, other draws
     np.testing.assert_array_equal(spread(100, 7, max_steps), steps[:100])  # a world's draw ignores the count
     assert not spread(64, 7, 1).any()  # one-step episodes: every world at step 0
+
+
+def test_random_orientation_is_uniform_over_rotations_and_height_jitter_in_range():
+    n = 4000
+    done = np.ones(n, np.int32)
+    origin = np.zeros((n, 3), np.float32)
+    joint_q = wp.array(np.zeros(n * COORD, np.float32))
+    joint_qd = wp.array(np.zeros(n * DOF, np.float32))
+    default = np.full(12, 0.5, np.float32)
+    wp.launch(
+        reset_k.reset_state_kernel, dim=n,
+        inputs=[
+            wp.array(done, dtype=wp.int32), wp.array(origin, dtype=wp.vec3), wp.array(default),
+            0.42, 0.2, 1.0, 1, 1, wp.vec2(0.5, 1.5), 0.5, 0.5, COORD, DOF, 3, wp.array([0], dtype=int),
+        ],
+        outputs=[joint_q, joint_qd, wp.zeros(n, dtype=wp.int32), wp.zeros(n + 1, dtype=wp.bool)], device="cpu",
+    )
+    q = joint_q.numpy().reshape(n, COORD)
+    h = q[:, 2] - 0.42
+    assert h.min() >= 0.0 and h.max() <= 0.2 + 1e-6 and h.min() < 0.01 and h.max() > 0.19
+    quat = q[:, 3:7].astype(np.float64)  # x, y, z, w
+    np.testing.assert_allclose(np.linalg.norm(quat, axis=1), 1.0, atol=1e-5)
+    x, y, z, w = quat.T
+    # For rotations uniform over SO(3), each column of the rotation matrix is uniform on the sphere:
+    # its z component (body z . world z for the third column) is uniform on [-1, 1] (Archimedes).
+    up = 1.0 - 2.0 * (x * x + y * y)  # R[2, 2]
+    fwd_z = 2.0 * (x * z - w * y)  # R[2, 0], the body x axis' world height
+    for c in (up, fwd_z):
+        counts, _ = np.histogram(c, bins=10, range=(-1.0, 1.0))
+        assert counts.min() > 0.8 * n / 10 and counts.max() < 1.2 * n / 10
+    assert np.mean(up < 0.0) > 0.45  # about half start upside down
+    # yaw (heading of the body x axis) uniform too
+    heading = np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
+    counts, _ = np.histogram(heading, bins=8, range=(-np.pi, np.pi))
+    assert counts.min() > 0.8 * n / 8 and counts.max() < 1.2 * n / 8

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from slr_warp.cli.checks import number_problems, unwritable
-from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, TERMINATIONS, validate
+from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, SPAWNS, TERMINATIONS, validate
 from slr_warp.runners.config import ALGORITHMS, TrainConfig, train_config
 
 
@@ -33,6 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--termination", default="paper", choices=sorted(TERMINATIONS),
                    help="when episodes end early: paper (default: trunk contact, or a tilt past 1 rad) or released "
                    "(the released code's: time-out only)")
+    p.add_argument("--spawn", default="paper", choices=sorted(SPAWNS),
+                   help="initial base pose at reset: paper (default: upright, uniform yaw) or released (the released "
+                   "code's: any orientation, 0-0.2 m higher; needs --termination released)")
     p.add_argument("--kp", type=float, default=None, help="joint PD stiffness in N m/rad (overrides --control)")
     p.add_argument("--kd", type=float, default=None, help="joint PD damping in N m s/rad (overrides --control)")
     p.add_argument("--non-colliding", nargs="+", default=[], metavar="GEOM",
@@ -68,6 +71,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     cfg = train_config(args.algo, num_envs=args.num_envs, seed=args.seed, terrain=args.terrain)
     cfg.env.randomization = RANDOMIZATIONS[args.randomization]()
     cfg.env.termination = TERMINATIONS[args.termination]()
+    cfg.env.init_state = SPAWNS[args.spawn]()
     for name, value in CONTROLS[args.control].items():
         setattr(cfg.env, name, value)
     for name in ("kp", "kd"):

@@ -96,12 +96,17 @@ class TerminationConfig:
 
 @dataclass
 class InitStateConfig:
-    """Initial state at reset."""
+    """Initial state at reset: upright, at a uniform yaw, by default (see :func:`released_init_state`
+    for the released code's random orientation)."""
 
     spawn_height: float = 0.42
+    # Extra base height uniform in [0, spawn_height_jitter] m.
+    spawn_height_jitter: float = 0.0
     # Uniform factor on the default joint positions (paper table A2: [0.5, 1.5]).
     joint_pos_factor: tuple[float, float] = (0.5, 1.5)
     randomize_yaw: bool = True
+    # An orientation uniform over all rotations in place of the upright, yawed spawn.
+    random_orientation: bool = False
     # Uniform xy offset around the spawn origin, metres.
     xy_offset: float = 1.0
     # Uniform base linear / angular velocity at reset, m/s and rad/s.
@@ -186,6 +191,17 @@ def released_termination() -> TerminationConfig:
 TERMINATIONS = {"paper": TerminationConfig, "released": released_termination}
 """Presets accepted by ``--termination``: ours (trunk contact or a tilt past 1 rad ends an episode,
 see :class:`TerminationConfig`) and the released code's (time-out only)."""
+
+
+def released_init_state() -> InitStateConfig:
+    """The released code's spawn: an orientation uniform over all rotations (upside down too) and a
+    base U(0, 0.2) m higher; it goes with the time-out-only termination (``--termination released``)."""
+    return InitStateConfig(random_orientation=True, spawn_height_jitter=0.2)
+
+
+SPAWNS = {"paper": InitStateConfig, "released": released_init_state}
+"""Presets accepted by ``--spawn``: ours (upright at a uniform yaw) and the released code's (any
+orientation, a little higher)."""
 
 
 def released_randomization() -> RandomizationConfig:
@@ -324,7 +340,7 @@ def go2_eval_env(cfg: EnvConfig) -> EnvConfig:
         randomization=no_randomization(),
         init_state=dataclasses.replace(
             cfg.init_state, joint_pos_factor=(1.0, 1.0), xy_offset=0.0, base_lin_vel=0.0, base_ang_vel=0.0,
-            randomize_yaw=False,
+            randomize_yaw=False, random_orientation=False, spawn_height_jitter=0.0,
         ),
         termination=dataclasses.replace(cfg.termination, base_contact=True),
         commands=dataclasses.replace(cfg.commands, curriculum=False),
@@ -357,6 +373,15 @@ def validate(cfg: EnvConfig) -> None:
         )
     if cfg.observations.history_length < 1:
         raise ValueError("observations.history_length must be >= 1")
+    if not cfg.init_state.spawn_height_jitter >= 0.0:
+        raise ValueError(f"init_state.spawn_height_jitter must be >= 0 m, got {cfg.init_state.spawn_height_jitter}")
+    if cfg.init_state.random_orientation and cfg.termination.max_tilt_rad < math.pi:
+        share = (1.0 + math.cos(cfg.termination.max_tilt_rad)) / 2.0
+        raise ValueError(
+            f"a random initial orientation tilts {share:.0%} of the robots past termination.max_tilt_rad "
+            f"({cfg.termination.max_tilt_rad:g}), which ends their episodes at once: use --termination released "
+            "(or raise max_tilt_rad to pi)"
+        )
     try:
         go2.leg_geoms(cfg.non_colliding_geoms)
     except ValueError as exc:

@@ -382,8 +382,8 @@ class Go2Env:
             reset_k.reset_state_kernel,
             dim=self.num_envs,
             inputs=[
-                self.done, self.spawn_origin, self.default_joint_pos, init.spawn_height, init.xy_offset,
-                int(init.randomize_yaw), wp.vec2(*init.joint_pos_factor), init.base_lin_vel, init.base_ang_vel,
+                self.done, self.spawn_origin, self.default_joint_pos, init.spawn_height, init.spawn_height_jitter,
+                init.xy_offset, int(init.randomize_yaw), int(init.random_orientation), wp.vec2(*init.joint_pos_factor), init.base_lin_vel, init.base_ang_vel,
                 lay.coord_stride, lay.dof_stride, self.cfg.seed, self.step_counter,
             ],
             outputs=[self.state_0.joint_q, self.state_0.joint_qd, self.episode_step, self.world_mask],
