@@ -109,7 +109,10 @@ def test_budgeted_calls_continue_the_campaign_and_a_finished_one_has_nothing_pen
     assert list((results / "train").glob("events.out.tfevents.*"))
     assert not list(results.rglob("*.pt")) and not list(results.rglob("*.onnx"))  # small files only
     assert (run / "exported" / "policy.onnx").is_file()
-    assert "| [-2, 2] |" in (run / "summary.md").read_text()
+    row = next(line for line in (run / "summary.md").read_text().splitlines() if line.startswith("| [-2, 2] |"))
+    lvte, per_component = (float(c) for c in row.split("|")[2:4])  # both conventions, labelled
+    assert per_component == pytest.approx(lvte / 2.0, abs=2e-3)
+    assert lvte == pytest.approx(summary["velocity"]["2"]["lvte"], abs=1e-3)
     # a third call finds nothing to do
     assert main([*args, "--budget-s", "60"]) == 0
     assert "nothing pending" in capsys.readouterr().out

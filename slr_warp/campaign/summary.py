@@ -140,12 +140,15 @@ def markdown(summary: dict[str, Any]) -> str:
         f"{_cell(s['time_out_share'], 2)} of the episodes that ended",
         f"- training command: `{s['train_command']}`",
         "", "## Velocity tracking on flat ground", "",
-        "| command range | LVTE | standing still | AVTE | standing still | iteration | from |",
-        "|---|---|---|---|---|---|---|",
+        "LVTE is the mean of ||e_xy||^2; per component it is half of that.", "",
+        "| command range | LVTE | LVTE per component | standing still | AVTE | standing still | iteration | from |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for key, v in s["velocity"].items():
-        lines.append(f"| [-{key}, {key}] | {_cell(v['lvte'])} | {_cell(v['standing_lvte'])} | {_cell(v['avte'])} | "
-                     f"{_cell(v['standing_avte'])} | {_cell(v['iteration'])} | {v['source'] or '-'} |")
+        half = None if v["lvte"] is None else v["lvte"] / 2.0
+        lines.append(f"| [-{key}, {key}] | {_cell(v['lvte'])} | {_cell(half)} | {_cell(v['standing_lvte'])} | "
+                     f"{_cell(v['avte'])} | {_cell(v['standing_avte'])} | {_cell(v['iteration'])} | "
+                     f"{v['source'] or '-'} |")
     if s["quick_eval"]:
         lines += ["", "## Quick evaluations", "", "| iteration | LVTE | standing still | AVTE | standing still | "
                   "falls per command |", "|---|---|---|---|---|---|"]
