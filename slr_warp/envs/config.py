@@ -28,10 +28,8 @@ class CommandConfig:
     code's [-0.5, 0.5]): once per episode length, if the episodes that ended since the last check
     earned on average more than ``curriculum_threshold`` of the maximum linear-velocity tracking
     reward, every bound moves out by ``curriculum_step``, up to ``curriculum_max_lin_vel_x`` / ``_y`` (released code: 1.5
-    forward, 1.0 backward, 1.0 sideways). Under the only-positive reward clip this start matters:
-    standing still earns about 0.56 of the tracking reward for commands in [-0.5, 0.5]^2 and
-    0.20 for [-1, 1]^2, where the exploration noise's action-rate and smoothness penalties zero
-    most steps' reward.
+    forward, 1.0 backward, 1.0 sideways). The narrow start lets standing still out-earn the exploration
+    noise's penalties under the only-positive clip; wide commands do not (docs/experiments/2026-12-15-command-range.md).
     """
 
     resample_time_s: float = 10.0
@@ -79,10 +77,9 @@ class TerminationConfig:
     """When an episode ends early.
 
     ``base_contact``: a contact of the trunk (base or head geometry) with the terrain ends it.
-    On by default although the released code has no such termination: without it (512 envs,
-    rough terrain) episodes were longer by iteration 100, but by iteration 400 the robots lay on
-    their bellies (base 0.09 m above the terrain): under the only-positive clip lying down costs
-    nothing. Evaluation always counts a trunk contact as a fall (``go2_eval_env``).
+    On by default although the released code has no such termination: without it robots learn to
+    lie on their bellies (docs/experiments/2026-12-15-trunk-contact-termination.md). Evaluation
+    always counts a trunk contact as a fall (``go2_eval_env``).
     ``max_tilt_rad``: a base tilt (angle between body z and world z) above this ends it.
     Worlds with non-finite state or joint speeds above ``max_joint_speed`` (rad/s) are treated as
     diverged: they are reset and counted, never allowed to stop a run.
@@ -135,17 +132,12 @@ class RandomizationConfig:
     payload_mass: tuple[float, float] = (-1.0, 3.0)
     friction: bool = True
     friction_range: tuple[float, float] = (0.2, 2.75)
-    # The drawn coefficient is the robot's, as in the paper's Isaac Gym setup, where a contact's
-    # friction is the mean of the robot's and the terrain's (PhysX's default combine rule; the
-    # released code's terrain has friction 1.0). The robot-ground contact here gets
-    # (mu + ground_friction) / 2, so [0.2, 2.75] means contact friction [0.6, 1.875]. Using mu
-    # itself makes contacts far more slippery (0.2) than the paper's robot ever met.
+    # The drawn mu is the robot's: a contact gets (mu + ground_friction) / 2, PhysX's rule in the paper's
+    # setup, so [0.2, 2.75] gives contact friction [0.6, 1.875] (docs/experiments/2026-12-16-friction-robot-ground-mean.md).
     ground_friction: float = 1.0
-    # MuJoCo has no restitution coefficient: a contact's e_c = (e + ground_restitution) / 2 (the
-    # PhysX mean rule the paper's Isaac Gym setup drew e under, with a ground of e = 0) is mapped to
-    # the contact damping ratio zeta = -ln(e_c) / sqrt(pi^2 + ln(e_c)^2), floored at
-    # restitution_min_damping_ratio. Using e itself (e -> 1: zeta -> 0) makes resting contacts
-    # ring: robots standing still with a zero action bounced and fell within a second.
+    # MuJoCo has no restitution: e_c = (e + ground_restitution) / 2 (PhysX's mean rule) becomes the
+    # damping ratio zeta = -ln(e_c) / sqrt(pi^2 + ln(e_c)^2), floored at restitution_min_damping_ratio,
+    # because e itself made resting contacts ring (docs/experiments/2026-12-14-restitution-damping-ratio.md).
     restitution: bool = True
     restitution_range: tuple[float, float] = (0.0, 1.0)
     ground_restitution: float = 0.0
@@ -159,11 +151,9 @@ class RandomizationConfig:
     # System delay in physics steps (paper: [0, 3 dt]); the applied target lags by that many substeps.
     delay: bool = True
     delay_steps: tuple[int, int] = (0, 3)
-    # A trunk force uniform in the range per axis [N], drawn every interval and acting for the
-    # duration after each draw. The paper gives only the range; the interval (8 policy steps) and
-    # duration (one physics step) are the released code's legged_gym-family disturbance, whose
-    # force tensor lasts for the single simulation step after it is set. A force held for seconds
-    # (up to 52 N sideways on a 15 kg robot, with friction down to 0.2) is a far harder task.
+    # A trunk force uniform in the range per axis [N], drawn every interval and acting for the duration:
+    # the released code's one-step disturbance every 8 policy steps, not a held force (the paper gives
+    # only the range; docs/experiments/2026-12-15-external-force-one-step.md).
     external_force: bool = True
     external_force_range: tuple[float, float] = (-30.0, 30.0)
     external_force_interval_s: float = 0.16
@@ -241,9 +231,8 @@ FOOT_CONTACTS = ("prism", "surface")
 class SolverConfig:
     """MuJoCo-Warp solver sizing and options (per world)."""
 
-    # Contacts are pooled over worlds (nconmax x N); constraint rows are per world. Measured on rough
-    # terrain (H200, 4096 worlds, early training): ~10% of the contact pool in use, and a median
-    # of ~72 rows per world with peaks of ~240 while robots fall, hence 256.
+    # Contacts are pooled over worlds (nconmax x N); constraint rows are per world, sized above the
+    # peaks seen while robots fall (docs/experiments/2026-12-14-solver-buffer-sizes.md).
     nconmax: int = 32
     njmax: int = 256
     iterations: int = 10
@@ -252,12 +241,13 @@ class SolverConfig:
     cone: str = "pyramidal"
     # Contacts deeper than this many times the robot geom's bounding radius are clamped to that
     # depth (MuJoCo-Warp's heightfield collision now and then reports metre-deep contacts that
-    # blow a world up; see kernels/contact_depth.py). 0 turns the clamp off.
+    # blow a world up; see kernels/contact_depth.py, docs/experiments/2026-12-14-diverged-worlds.md).
+    # 0 turns the clamp off.
     contact_depth_limit: float = 1.0
     # How the foot spheres collide with a heightfield terrain (see kernels/foot_contact.py):
     # "prism" = MuJoCo-Warp's own collision (GJK/EPA per terrain prism, up to 4 contacts per foot),
     # "surface" = one contact per foot with the triangulated surface (two in a concave crease),
-    # from this project's kernel.
+    # from this project's kernel, which learnt more slowly (docs/experiments/2026-12-18-foot-surface-contact.md).
     # No effect on a plane.
     foot_contact: str = "prism"
 
