@@ -1,4 +1,5 @@
-"""Terrain curriculum (legged_gym ``update_terrain_curriculum``) as Warp kernels.
+"""Terrain curriculum (legged_gym ``update_terrain_curriculum``) as Warp kernels (host side:
+``slr_warp/envs/terrain.py``).
 
 On reset, env i moves up one level when it walked farther than half a cell from its spawn origin,
 down one level when it walked less than half its commanded distance
@@ -9,7 +10,6 @@ Random draws use one persistent PCG state per env, seeded by (seed, env), so run
 
 from __future__ import annotations
 
-import numpy as np
 import warp as wp
 
 
@@ -91,85 +91,3 @@ def mean_level_kernel(
     """mean_level[0] += levels[i] / env_count (zero it first)."""
     i = wp.tid()
     wp.atomic_add(mean_level, 0, float(levels[i]) * inv_env_count)
-
-
-class TerrainCurriculum:
-    """Per-env terrain level, column and spawn origin, updated on reset without host syncs.
-
-    Attributes (all on ``device``, shape (env_count,) unless noted):
-        levels: int32 current level.
-        columns: int32 column (terrain type) of each env, fixed: envs are split into equal
-            consecutive blocks per column.
-        env_origins: wp.vec3 spawn origin [m] of each env's current cell.
-        rng_state: uint32 per-env random state.
-        mean_level: (1,) float32 mean of ``levels``, refreshed by every :meth:`update`/:meth:`reset_all`.
-    """
-
-    def __init__(self, cell_origins: np.ndarray, env_count: int, *, cell_size: float,
-                 episode_length_s: float, max_init_level: int = 5, seed: int = 0,
-                 body_offset: int = 0, body_stride: int = 1, device=None):
-        """
-        Args:
-            cell_origins: (levels, columns, 3) spawn points [m] (``Terrain.cell_origins``).
-            env_count: number of envs.
-            cell_size: cell extent along x [m]; walking farther than half of it moves an env up.
-            episode_length_s: episode length [s] for the commanded distance.
-            max_init_level: start levels are drawn uniformly in [0, max_init_level].
-            seed: seed of the per-env random states.
-            body_offset, body_stride: env i's base is body_q[body_offset + i * body_stride].
-        """
-        cell_origins = np.asarray(cell_origins, dtype=np.float32)
-        if cell_origins.ndim != 3 or cell_origins.shape[2] != 3:
-            raise ValueError(f"cell_origins must have shape (levels, columns, 3), got {cell_origins.shape}")
-        if env_count < 1 or max_init_level < 0:
-            raise ValueError(f"need env_count >= 1 and max_init_level >= 0, got {env_count}, {max_init_level}")
-        self.env_count = int(env_count)
-        self.cell_size = float(cell_size)
-        self.episode_length_s = float(episode_length_s)
-        self.max_init_level = int(max_init_level)
-        self.seed = int(seed)
-        self.body_offset = int(body_offset)
-        self.body_stride = int(body_stride)
-        self.cell_origins = wp.array(cell_origins, dtype=wp.vec3, device=device)
-        self.device = self.cell_origins.device
-        self.levels = wp.zeros(self.env_count, dtype=wp.int32, device=self.device)
-        self.columns = wp.zeros(self.env_count, dtype=wp.int32, device=self.device)
-        self.env_origins = wp.zeros(self.env_count, dtype=wp.vec3, device=self.device)
-        self.rng_state = wp.zeros(self.env_count, dtype=wp.uint32, device=self.device)
-        self.mean_level = wp.zeros(1, dtype=wp.float32, device=self.device)
-        self.reset_all()
-
-    @classmethod
-    def from_terrain(cls, terrain, env_count: int, *, episode_length_s: float, **kwargs) -> "TerrainCurriculum":
-        """From a ``slr_warp.terrains.Terrain``: its cell origins and x cell size."""
-        return cls(terrain.cell_origins, env_count, cell_size=terrain.cell_size[0],
-                   episode_length_s=episode_length_s, **kwargs)
-
-    @property
-    def level_count(self) -> int:
-        return int(self.cell_origins.shape[0])
-
-    def reset_all(self) -> None:
-        """Reseed the random states and draw fresh start levels for every env."""
-        wp.launch(curriculum_init_kernel, dim=self.env_count, inputs=[self.cell_origins, self.seed, self.max_init_level],
-                  outputs=[self.rng_state, self.levels, self.columns, self.env_origins], device=self.device)
-        self._update_mean()
-
-    def update(self, reset_mask: wp.array, body_q: wp.array, commands: wp.array) -> None:
-        """Apply the curriculum to envs with ``reset_mask`` set, before their state is reset.
-
-        Args:
-            reset_mask: (env_count,) wp.bool.
-            body_q: wp.transform array holding the bases (e.g. ``State.body_q``).
-            commands: (env_count, >= 2) float32; columns 0 and 1 are the commanded v_x, v_y [m/s].
-        """
-        wp.launch(curriculum_update_kernel, dim=self.env_count,
-                  inputs=[reset_mask, body_q, self.body_offset, self.body_stride, commands, self.cell_origins,
-                          self.columns, self.cell_size, self.episode_length_s],
-                  outputs=[self.rng_state, self.levels, self.env_origins], device=self.device)
-        self._update_mean()
-
-    def _update_mean(self) -> None:
-        self.mean_level.zero_()
-        wp.launch(mean_level_kernel, dim=self.env_count, inputs=[self.levels, 1.0 / self.env_count],
-                  outputs=[self.mean_level], device=self.device)

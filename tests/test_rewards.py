@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from slr_warp.envs.reward_config import REWARD_TERMS, RewardConfig, paper_rewards, released_code_rewards
+from slr_warp.envs.rewards import REWARD_TERMS, RewardComputer, RewardConfig, paper_rewards, released_code_rewards
 from slr_warp.kernels import rewards as rk
 
 DEVICE = "cpu"
@@ -93,9 +93,18 @@ def only(name: str, weight: float = -1.5, **kw) -> RewardConfig:
     return dataclasses.replace(paper_rewards(), **zeros, **kw)
 
 
-def run(cfg: RewardConfig, s: dict[str, np.ndarray], computer=None, acc_dt: float = ACC_DT):
-    computer = computer or rk.RewardComputer(cfg, N, DEVICE)
-    computer.compute(**to_warp(s), dt_policy=DT, joint_acc_dt=acc_dt)
+def make_computer(cfg: RewardConfig, s: dict[str, np.ndarray], acc_dt: float | None = ACC_DT) -> RewardComputer:
+    return RewardComputer(cfg, N, to_warp(s), dt_policy=DT, joint_acc_dt=acc_dt, device=DEVICE)
+
+
+def run(cfg: RewardConfig, s: dict[str, np.ndarray], computer=None):
+    """Rewards of state ``s``; a given ``computer`` gets ``s`` copied into its input arrays."""
+    if computer is None:
+        computer = make_computer(cfg, s)
+    else:
+        for name, arr in to_warp(s).items():
+            wp.copy(getattr(computer.inputs, name), arr)
+    computer.compute()
     return computer, computer.reward.numpy().copy(), computer.term_values.numpy().copy()  # CPU views alias
 
 
@@ -198,8 +207,8 @@ def test_fused_total_is_weighted_dt_scaled_sum():
 def test_joint_acc_dt_defaults_to_policy_dt():
     cfg = only("joint_acc", only_positive_rewards=False)
     s = random_state(seed=3)
-    computer = rk.RewardComputer(cfg, N, DEVICE)
-    computer.compute(**to_warp(s), dt_policy=DT)
+    computer = make_computer(cfg, s, acc_dt=None)
+    computer.compute()
     k = REWARD_TERMS.index("joint_acc")
     expected = -1.5 * DT * numpy_raw_terms(s, cfg, DT)[:, k]
     np.testing.assert_allclose(computer.term_values.numpy()[:, k], expected, rtol=2e-5)
@@ -224,7 +233,7 @@ def test_zero_weight_terms_write_zero_and_are_skipped():
     s = random_state(seed=7)
     s["joint_torque"][:] = np.nan  # only read by the two disabled torque terms
     s["foot_vel_b"][:] = np.inf  # only read by the disabled foot clearance term
-    computer = rk.RewardComputer(cfg, N, DEVICE)
+    computer = make_computer(cfg, s)
     computer.term_values.fill_(7.0)  # stale values must be overwritten
     _, reward, terms = run(cfg, s, computer)
     off = [REWARD_TERMS.index(n) for n in ("power", "joint_torques", "foot_clearance")]
@@ -235,16 +244,26 @@ def test_zero_weight_terms_write_zero_and_are_skipped():
     np.testing.assert_allclose(terms[:, on], expected, rtol=2e-5, atol=1e-9)
 
 
-def test_bad_shapes_are_rejected():
-    computer = rk.RewardComputer(paper_rewards(), N, DEVICE)
+def test_bad_inputs_are_rejected():
+    def build(arrays):
+        return RewardComputer(paper_rewards(), N, arrays, dt_policy=DT, device=DEVICE)
+
     arrays = to_warp(random_state())
     arrays["actions_prev"] = wp.zeros((N, J - 1), dtype=float, device=DEVICE)
     with pytest.raises(ValueError, match="actions_prev"):
-        computer.compute(**arrays, dt_policy=DT)
+        build(arrays)
     arrays = to_warp(random_state())
     arrays["commands"] = wp.zeros((N, 3), dtype=float, device=DEVICE)
     with pytest.raises(TypeError, match="commands"):
-        computer.compute(**arrays, dt_policy=DT)
+        build(arrays)
+    arrays = to_warp(random_state())
+    arrays["base_height"] = wp.zeros(N + 1, dtype=float, device=DEVICE)
+    with pytest.raises(ValueError, match="base_height"):
+        build(arrays)
+    arrays = to_warp(random_state())
+    del arrays["foot_vel_b"]
+    with pytest.raises(ValueError, match="missing.*foot_vel_b"):
+        build(arrays)
 
 
 # ----------------------------------------------------------------------------- episode sums
@@ -268,8 +287,6 @@ def test_episode_sums_accumulate_and_reset_masked(mask_dtype):
     after = computer.episode_sums.numpy()
     assert np.all(after[mask == 1] == 0.0)
     np.testing.assert_array_equal(after[mask == 0], sums[mask == 0])
-    logged = computer.episode_term_means_dict()
-    assert list(logged) == [f"rew_{n}" for n in REWARD_TERMS]
 
     # next step: reset envs start again from zero, the others keep accumulating
     _, _, terms_c = run(cfg, random_state(seed=3), computer)
@@ -285,3 +302,44 @@ def test_reset_with_empty_mask_gives_zero_means():
     assert np.all(computer.episode_term_means.numpy() == 0.0)
     assert computer.reset_count.numpy()[0] == 0
     np.testing.assert_array_equal(computer.episode_sums.numpy(), sums)
+
+
+# ----------------------------------------------------------------------------- the table
+
+
+def test_the_config_has_one_weight_per_table_row_with_its_default():
+    names = [f.name for f in dataclasses.fields(RewardConfig)]
+    assert names[: len(rk.TERMS)] == list(REWARD_TERMS) == [t.name for t in rk.TERMS]
+    assert all(getattr(RewardConfig(), t.name) == t.weight for t in rk.TERMS)
+    assert set(names[len(rk.TERMS):]) == {"tracking_sigma", "base_height_target", "foot_clearance_target",
+                                          "only_positive_rewards"}
+
+
+@wp.func
+def reward_planar_speed(s: rk.RewardInputs, env: int) -> float:
+    v = s.base_lin_vel_b[env]
+    return wp.sqrt(v[0] * v[0] + v[1] * v[1])
+
+
+def test_a_term_added_to_the_table_is_evaluated_beside_the_others():
+    """The README's "extending" example: one function, one table row."""
+    terms = rk.TERMS + (rk.RewardTerm("planar_speed", reward_planar_speed, 0.3, ("base_lin_vel_b",)),)
+    kernel = rk.reward_kernel(terms, module="unique")
+    cfg = dataclasses.replace(paper_rewards(), only_positive_rewards=False)
+    s = random_state(seed=11)
+    computer, reward, terms_before = run(cfg, s)
+    k = len(terms)
+    weights = wp.array(np.append(cfg.weights(), 0.3).astype(np.float32), device=DEVICE)
+    out = [wp.zeros(N, dtype=float, device=DEVICE), wp.zeros((N, k), dtype=float, device=DEVICE),
+           wp.zeros((N, k), dtype=float, device=DEVICE)]
+    wp.launch(kernel, dim=N, inputs=[computer.inputs, weights, DT, 0], outputs=out, device=DEVICE)
+    values = out[1].numpy()
+    speed = np.linalg.norm(s["base_lin_vel_b"][:, :2], axis=1)
+    np.testing.assert_allclose(values[:, -1], 0.3 * DT * speed, rtol=1e-5)
+    np.testing.assert_array_equal(values[:, :-1], terms_before)  # the others are untouched
+    np.testing.assert_allclose(out[0].numpy(), reward + 0.3 * DT * speed, rtol=1e-5, atol=1e-8)
+
+
+def test_a_row_reading_an_unknown_input_is_refused():
+    with pytest.raises(TypeError, match="lacks"):
+        rk.check_table(rk.TERMS + (rk.RewardTerm("x", reward_planar_speed, 1.0, ("base_speed",)),))

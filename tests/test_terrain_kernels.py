@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import warp as wp
 
-from slr_warp.kernels.curriculum import TerrainCurriculum
-from slr_warp.kernels.terrain_height import SCAN_X, SCAN_Y, HeightGrid, HeightQuery, HeightScan
+from slr_warp.envs.terrain import HeightGrid, HeightScan, TerrainCurriculum
+from slr_warp.kernels.terrain_height import SCAN_X, SCAN_Y, terrain_height_at
 
 DEVICE = "cpu"
 
@@ -22,6 +22,21 @@ def bilinear_reference(heights, origin, scale, x, y):
     h = heights.astype(np.float64)
     return ((1 - tx) * (1 - ty) * h[j, i] + tx * (1 - ty) * h[j, i + 1]
             + (1 - tx) * ty * h[j + 1, i] + tx * ty * h[j + 1, i + 1])
+
+
+@wp.kernel
+def terrain_heights_kernel(heights: wp.array2d(dtype=wp.float32), origin_x: float, origin_y: float, inv_scale: float,
+                           points: wp.array(dtype=wp.vec3), point_heights: wp.array(dtype=wp.float32)):
+    k = wp.tid()
+    point_heights[k] = terrain_height_at(heights, origin_x, origin_y, inv_scale, points[k][0], points[k][1])
+
+
+def heights_under(grid, points):
+    """Terrain heights [m] under (P, 3) points, one ``terrain_height_at`` each."""
+    out = wp.zeros(len(points), dtype=wp.float32, device=DEVICE)
+    wp.launch(terrain_heights_kernel, dim=len(points), inputs=[*grid.kernel_args(), wp.array(points, dtype=wp.vec3,
+              device=DEVICE)], outputs=[out], device=DEVICE)
+    return out.numpy()
 
 
 def transforms(positions, yaws):
@@ -40,8 +55,7 @@ def test_lookup_matches_numpy_bilinear():
     points[:, 0] = rng.uniform(origin[0] - 1.0, origin[0] + 10 * scale + 1.0, 400)  # some beyond each edge
     points[:, 1] = rng.uniform(origin[1] - 1.0, origin[1] + 6 * scale + 1.0, 400)
     points[:, 2] = rng.uniform(-5, 5, 400)
-    query = HeightQuery(grid, 400)
-    out = query.update(wp.array(points, dtype=wp.vec3, device=DEVICE)).numpy()
+    out = heights_under(grid, points)
     expected = [bilinear_reference(heights, origin, scale, float(x), float(y)) for x, y, _ in points]
     np.testing.assert_allclose(out, expected, atol=1e-5)
     # on the samples themselves the lookup returns the stored heights
@@ -49,8 +63,7 @@ def test_lookup_matches_numpy_bilinear():
     ys = origin[1] + scale * np.arange(7)
     sample_points = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
     sample_points = np.concatenate([sample_points, np.zeros((77, 1))], axis=1).astype(np.float32)
-    query = HeightQuery(grid, 77)
-    got = query.update(wp.array(sample_points, dtype=wp.vec3, device=DEVICE)).numpy()
+    got = heights_under(grid, sample_points)
     np.testing.assert_allclose(got, heights.ravel(), atol=1e-6)
 
 

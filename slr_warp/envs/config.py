@@ -13,7 +13,7 @@ import typing
 from dataclasses import dataclass, field
 from typing import Literal
 
-from slr_warp.envs.reward_config import RewardConfig, paper_rewards
+from slr_warp.envs.rewards import RewardConfig, paper_rewards
 from slr_warp.robots import go2
 
 

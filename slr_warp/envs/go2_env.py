@@ -23,7 +23,9 @@ from slr_warp.envs.config import EnvConfig, validate
 from slr_warp.envs.device import resolve_device, share_stream_with_torch
 from slr_warp.envs.foot_contact import FootSurfaceContact
 from slr_warp.envs.randomization import DomainRandomizer
+from slr_warp.envs.rewards import RewardComputer
 from slr_warp.envs.scene import build_scene, geom_classes, geom_foot_ids
+from slr_warp.envs.terrain import HeightGrid, HeightScan
 from slr_warp.kernels import commands as cmd_k
 from slr_warp.kernels import contacts as contact_k
 from slr_warp.kernels import kinematics as kin_k
@@ -32,8 +34,6 @@ from slr_warp.kernels import pd_control as pd_k
 from slr_warp.kernels import privileged as priv_k
 from slr_warp.kernels import resets as reset_k
 from slr_warp.kernels.resets import END_REASONS
-from slr_warp.kernels.rewards import RewardComputer
-from slr_warp.kernels.terrain_height import HeightGrid, HeightScan
 from slr_warp.robots import go2
 
 OBS_DIM = obs_k.OBS_DIM
@@ -185,7 +185,11 @@ class Go2Env:
 
         self.obs = zeros((n, OBS_DIM))
         self.history = zeros((n, self.history_length, OBS_DIM))
-        self.reward_computer = RewardComputer(cfg.rewards, n, device=d)
+        reward_inputs = {name: getattr(self, name) for name in (
+            "base_lin_vel_b", "base_ang_vel_b", "projected_gravity", "commands", "base_height", "joint_vel",
+            "joint_vel_prev", "actions", "actions_prev", "actions_prev2", "foot_pos_b", "foot_vel_b")}
+        reward_inputs["joint_torque"] = self.joint_torques
+        self.reward_computer = RewardComputer(cfg.rewards, n, reward_inputs, dt_policy=cfg.policy_dt, device=d)
         self.reward = self.reward_computer.reward
         self.command_curriculum = CommandCurriculum(
             cfg.commands, cfg.max_episode_steps, cfg.episode_length_s, cfg.rewards.tracking_lin_vel, device=d
@@ -334,22 +338,7 @@ class Go2Env:
 
     def _rewards(self) -> None:
         """Reward of the step just simulated (before resets), per-term episode sums for logging."""
-        self.reward_computer.compute(
-            base_lin_vel_b=self.base_lin_vel_b,
-            base_ang_vel_b=self.base_ang_vel_b,
-            projected_gravity=self.projected_gravity,
-            commands=self.commands,
-            base_height=self.base_height,
-            joint_vel=self.joint_vel,
-            joint_vel_prev=self.joint_vel_prev,
-            joint_torque=self.joint_torques,
-            actions=self.actions,
-            actions_prev=self.actions_prev,
-            actions_prev2=self.actions_prev2,
-            foot_pos_b=self.foot_pos_b,
-            foot_vel_b=self.foot_vel_b,
-            dt_policy=self.cfg.policy_dt,
-        )
+        self.reward_computer.compute()
         rc = self.reward_computer
         wp.launch(
             reset_k.drop_diverged_rewards_kernel,

@@ -1,0 +1,168 @@
+"""The reward feature: its config (one weight per row of ``kernels/rewards.py``'s table, plus the
+shaping constants) and the class that allocates its buffers once and launches its kernels."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import warp as wp
+
+from slr_warp.kernels import rewards as rk
+from slr_warp.kernels.rewards import REWARD_TERMS, RewardInputs
+
+__all__ = ["REWARD_TERMS", "RewardComputer", "RewardConfig", "paper_rewards", "released_code_rewards"]
+
+
+def _weights(self) -> np.ndarray:
+    """Weights in ``REWARD_TERMS`` order, shape (K,), float32 (not yet dt-scaled)."""
+    return np.array([getattr(self, name) for name in REWARD_TERMS], dtype=np.float32)
+
+
+def _enabled_terms(self) -> tuple[str, ...]:
+    """Names of the terms with a non-zero weight, in ``REWARD_TERMS`` order."""
+    return tuple(name for name in REWARD_TERMS if getattr(self, name) != 0.0)
+
+
+RewardConfig = dataclasses.make_dataclass(
+    "RewardConfig",
+    [(t.name, float, dataclasses.field(default=t.weight)) for t in rk.TERMS] + [
+        # shaping scale sigma of both tracking terms [m^2/s^2 resp. rad^2/s^2]
+        ("tracking_sigma", float, dataclasses.field(default=0.25)),
+        # desired base height above the local terrain [m] (released code; the paper gives no number)
+        ("base_height_target", float, dataclasses.field(default=0.32)),
+        # desired foot z in the base frame [m] (released code; negative: below the base)
+        ("foot_clearance_target", float, dataclasses.field(default=-0.22)),
+        # clip each step's total reward at 0, as the released code does (legged_gym's
+        # only_positive_rewards) and the paper's curves come from; False: the plain sum of Table A1
+        ("only_positive_rewards", bool, dataclasses.field(default=True)),
+    ],
+    namespace={"weights": _weights, "enabled_terms": _enabled_terms},
+)
+RewardConfig.__module__ = __name__
+RewardConfig.__doc__ = """Reward weights per second of simulated time (one field per term of
+``kernels/rewards.py``'s ``TERMS``, defaults from the paper's Table A1; a weight of exactly 0
+turns its term off) and the shaping constants ``tracking_sigma``, ``base_height_target`` [m],
+``foot_clearance_target`` [m] and ``only_positive_rewards``."""
+
+
+def paper_rewards() -> RewardConfig:
+    """The paper's reward set (appendix Table A1; joint torques 0 as in the released code)."""
+    return RewardConfig()
+
+
+def released_code_rewards() -> RewardConfig:
+    """Table A1 with the released code's foot clearance weight (-0.5) instead of -0.01."""
+    return RewardConfig(foot_clearance=-0.5)
+
+
+class RewardComputer:
+    """Reward buffers allocated once and one fused launch per policy step.
+
+    ``inputs`` names the arrays the terms read (every array field of
+    :class:`~slr_warp.kernels.rewards.RewardInputs`: N envs, J joints, F feet); they are read at
+    every :meth:`compute`, so they must keep their addresses.
+
+    Outputs (Warp arrays on ``device``; wrap with ``wp.to_torch``):
+        reward             (N,)   float32  total reward of the step (clipped at 0 if configured)
+        term_values        (N, K) float32  weight * dt_policy * raw term, columns in REWARD_TERMS order
+        episode_sums       (N, K) float32  running sum of term_values since the env's last reset
+        episode_term_means (K,)   float32  written by reset_episode_sums(): mean episode sum of the
+                                           reset envs divided by the episode length [1/s]
+        reset_count        (1,)   int32    number of envs in the last reset_episode_sums() mask
+        term_totals        (K,)   float32  their summed episode sums per term
+    """
+
+    term_names = REWARD_TERMS
+
+    def __init__(self, config: RewardConfig, num_envs: int, inputs: dict[str, wp.array], *, dt_policy: float,
+                 joint_acc_dt: float | None = None, device: wp.DeviceLike = None):
+        if config.tracking_sigma <= 0.0:
+            raise ValueError(f"tracking_sigma must be > 0, got {config.tracking_sigma}")
+        joint_acc_dt = dt_policy if joint_acc_dt is None else joint_acc_dt
+        if not (dt_policy > 0.0 and joint_acc_dt > 0.0):
+            raise ValueError(f"dt_policy and joint_acc_dt must be > 0 s, got {dt_policy}, {joint_acc_dt}")
+        self.config = config
+        self.num_envs = int(num_envs)
+        self.device = wp.get_device(device)
+        self.dt_policy = float(dt_policy)
+        self.inputs = _inputs_struct(inputs, self.num_envs)
+        s = self.inputs
+        s.joint_acc_dt = float(joint_acc_dt)
+        s.tracking_sigma = float(config.tracking_sigma)
+        s.base_height_target = float(config.base_height_target)
+        s.foot_clearance_target = float(config.foot_clearance_target)
+        k = len(REWARD_TERMS)
+        self.weights = wp.array(config.weights(), dtype=float, device=self.device)
+        self.reward = wp.zeros(self.num_envs, dtype=float, device=self.device)
+        self.term_values = wp.zeros((self.num_envs, k), dtype=float, device=self.device)
+        self.episode_sums = wp.zeros((self.num_envs, k), dtype=float, device=self.device)
+        self.episode_term_means = wp.zeros(k, dtype=float, device=self.device)
+        self.reset_count = wp.zeros(1, dtype=wp.int32, device=self.device)
+        self.term_totals = wp.zeros(k, dtype=float, device=self.device)
+
+    def compute(self) -> wp.array:
+        """Evaluate every term for every env from the current inputs; returns ``self.reward``."""
+        wp.launch(
+            rk.compute_rewards,
+            dim=self.num_envs,
+            inputs=[self.inputs, self.weights, self.dt_policy, int(bool(self.config.only_positive_rewards))],
+            outputs=[self.reward, self.term_values, self.episode_sums],
+            device=self.device,
+        )
+        return self.reward
+
+    def reset_episode_sums(self, reset_mask: wp.array, episode_length_s: float) -> wp.array:
+        """Write per-term episode means of the masked envs, then zero their episode sums.
+
+        reset_mask: (N,) bool, int32 or uint8; non-zero marks an env being reset.
+        episode_length_s: episode length [s] to divide by (legged_gym divides by the
+        maximum episode length, ``max_episode_length_s``, when it logs ``rew_<name>``).
+        Returns ``self.episode_term_means`` (K,), 0 for every term if no env was masked.
+        Everything stays on the device: no host synchronisation.
+        """
+        if reset_mask.ndim != 1 or reset_mask.shape[0] != self.num_envs:
+            raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {reset_mask.shape}")
+        if episode_length_s <= 0.0:
+            raise ValueError(f"episode_length_s must be > 0, got {episode_length_s}")
+        self.term_totals.zero_()
+        self.reset_count.zero_()
+        wp.launch(
+            rk.collect_and_reset_episode_sums,
+            dim=(self.num_envs, len(REWARD_TERMS)),
+            inputs=[reset_mask],
+            outputs=[self.episode_sums, self.term_totals, self.reset_count],
+            device=self.device,
+        )
+        wp.launch(
+            rk.episode_term_means,
+            dim=len(REWARD_TERMS),
+            inputs=[self.term_totals, self.reset_count, float(episode_length_s)],
+            outputs=[self.episode_term_means],
+            device=self.device,
+        )
+        return self.episode_term_means
+
+
+def _inputs_struct(arrays: dict[str, wp.array], n: int) -> RewardInputs:
+    """A :class:`RewardInputs` holding ``arrays``, each checked against its field's dtype and N."""
+    s = RewardInputs()
+    wanted = {name: var.type for name, var in RewardInputs.vars.items() if isinstance(var.type, wp.array)}
+    missing, unknown = set(wanted) - set(arrays), set(arrays) - set(wanted)
+    if missing or unknown:
+        raise ValueError(f"reward inputs: missing {sorted(missing)}, unknown {sorted(unknown)}")
+    columns: dict[type, tuple[str, int]] = {}
+    for name, arr in arrays.items():
+        want = wanted[name]
+        if not isinstance(arr, wp.array):
+            raise TypeError(f"{name} must be a wp.array, got {type(arr).__name__}")
+        if arr.dtype != want.dtype:
+            raise TypeError(f"{name} must have dtype {want.dtype.__name__}, got {arr.dtype.__name__}")
+        if arr.ndim != want.ndim or arr.shape[0] != n:
+            raise ValueError(f"{name} must be a {want.ndim}-d array with {n} rows, got shape {tuple(arr.shape)}")
+        if arr.ndim == 2:  # the joint arrays share J columns, the foot arrays F
+            first, cols = columns.setdefault(arr.dtype, (name, arr.shape[1]))
+            if arr.shape[1] != cols:
+                raise ValueError(f"{name} has {arr.shape[1]} columns where {first} has {cols}")
+        setattr(s, name, arr)
+    return s
