@@ -1,0 +1,78 @@
+"""The package's shape: where imports may point, and no module-level import cycle."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+FOLDERS = {"slr_warp": ROOT / "slr_warp", "slr_warp.kernels": ROOT / "kernels", "slr_warp.terrains": ROOT / "terrains"}
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for package, folder in FOLDERS.items():
+        for path in folder.rglob("*.py"):
+            rel = path.relative_to(folder).with_suffix("")
+            parts = [p for p in rel.parts if p != "__init__"]
+            out[".".join([package, *parts])] = path
+    return out
+
+
+def imports(name: str, path: Path, known: set[str], module_level_only: bool) -> set[str]:
+    """Project modules that ``name`` imports (at module level only, if asked)."""
+    tree = ast.parse(path.read_text())
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    nodes = tree.body if module_level_only else list(ast.walk(tree))
+    found = set()
+    for node in nodes:
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(anchor + ([base] if base else []))
+            targets = [base] + [f"{base}.{a.name}" for a in node.names]
+        else:
+            continue
+        for t in targets:
+            while t and t not in known:
+                t = t.rpartition(".")[0]
+            if t and t != name:
+                found.add(t)
+    return found
+
+
+def test_kernels_and_terrains_import_nothing_from_the_env_or_the_learning_code():
+    mods = modules()
+    for name, path in mods.items():
+        if name.startswith(("slr_warp.kernels", "slr_warp.terrains")) and not name.endswith(".cli"):
+            bad = {m for m in imports(name, path, set(mods), module_level_only=False)
+                   if not m.startswith(("slr_warp.kernels", "slr_warp.terrains"))}
+            assert not bad, f"{name} imports {sorted(bad)}"
+
+
+def test_no_module_level_import_cycle():
+    mods = modules()
+    graph = {name: imports(name, path, set(mods), module_level_only=True) for name, path in mods.items()}
+    graph = {n: {m for m in deps if not n.startswith(m + ".") and m != "slr_warp"} for n, deps in graph.items()}
+    state: dict[str, int] = {}
+
+    def visit(n, stack):
+        state[n] = 1
+        for m in sorted(graph.get(n, ())):
+            if state.get(m) == 1:
+                raise AssertionError("import cycle: " + " -> ".join(stack[stack.index(m):] + [m]))
+            if m not in state:
+                visit(m, stack + [m])
+        state[n] = 2
+
+    for n in sorted(graph):
+        if n not in state:
+            visit(n, [n])
+
+
+def test_no_module_over_500_lines():
+    long = {name: n for name, path in modules().items() if (n := len(path.read_text().splitlines())) > 500}
+    assert not long, long
