@@ -1,4 +1,4 @@
-"""Reward terms of the SLR task: one ``@wp.func`` and one row of :data:`TERMS` per term.
+"""Reward terms of the SLR task: one ``@wp.func`` here and one row of ``reward_terms.TERMS`` per term.
 
 Each term function returns the raw (unweighted) value for one env from the step's
 :class:`RewardInputs`. The fused kernel :data:`compute_rewards`, generated from :data:`TERMS` by :func:`reward_kernel`,
@@ -10,16 +10,18 @@ Table A1; :class:`slr_warp.envs.rewards.RewardConfig` gets one field per row.
 Velocities of the base are in the base (body) frame, as legged_gym uses ``base_lin_vel`` /
 ``base_ang_vel``; foot positions and velocities are relative to the base, in the base frame.
 
-Adding a term: write ``reward_<name>(s: RewardInputs, env: int) -> float`` and add its row to
-:data:`TERMS`; it is then evaluated, configurable as ``env.rewards.<name>`` and logged as
+Adding a term: write ``reward_<name>(s: RewardInputs, env: int) -> float`` here and add its row
+to ``TERMS`` in ``kernels/reward_terms.py``; it is then evaluated, configurable as ``env.rewards.<name>`` and logged as
 ``episode/rew_<name>``.
 """
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any
 
 import warp as wp
+
+from .reward_terms import REWARD_TERMS, TERMS, RewardTerm
 
 
 @wp.struct
@@ -155,43 +157,24 @@ def reward_orientation(s: RewardInputs, env: int) -> float:
 # ----------------------------------------------------------------------------- the table
 
 
-class RewardTerm(NamedTuple):
-    """One reward term: its name (``env.rewards.<name>``, logged as ``episode/rew_<name>``), its
-    function, its default weight per second of simulated time, and the :class:`RewardInputs`
-    fields it reads."""
-
-    name: str
-    func: Any
-    weight: float
-    reads: tuple[str, ...]
+def term_function(term: RewardTerm, functions: dict | None = None):
+    """The ``@wp.func`` of a table row: ``functions[name]`` if given there, else ``reward_<name>``
+    of this module."""
+    func = (functions or {}).get(term.name) or globals().get(f"reward_{term.name}")
+    if func is None:
+        raise TypeError(f"reward term {term.name!r} has no function reward_{term.name} in kernels/rewards.py")
+    return func
 
 
-TERMS: tuple[RewardTerm, ...] = (
-    RewardTerm("power", reward_power, -2e-5, ("joint_torque", "joint_vel")),
-    RewardTerm("tracking_lin_vel", reward_tracking_lin_vel, 1.0, ("commands", "base_lin_vel_b", "tracking_sigma")),
-    RewardTerm("tracking_ang_vel", reward_tracking_ang_vel, 0.5, ("commands", "base_ang_vel_b", "tracking_sigma")),
-    RewardTerm("lin_vel_z", reward_lin_vel_z, -2.0, ("base_lin_vel_b",)),
-    RewardTerm("ang_vel_xy", reward_ang_vel_xy, -0.05, ("base_ang_vel_b",)),
-    RewardTerm("joint_acc", reward_joint_acc, -2.5e-7, ("joint_vel", "joint_vel_prev", "joint_acc_dt")),
-    RewardTerm("base_height", reward_base_height, -10.0, ("base_height", "base_height_target")),
-    # Table A1 lists -||tau||^2 with weight 1; the released code sets 0, as here.
-    RewardTerm("joint_torques", reward_joint_torques, 0.0, ("joint_torque",)),
-    RewardTerm("action_rate", reward_action_rate, -0.01, ("actions", "actions_prev")),
-    RewardTerm("action_smoothness", reward_action_smoothness, -0.01, ("actions", "actions_prev", "actions_prev2")),
-    # Table A1: -0.01; the released code: -0.5 (slr_warp.envs.rewards.released_code_rewards).
-    RewardTerm("foot_clearance", reward_foot_clearance, -0.01, ("foot_pos_b", "foot_vel_b", "foot_clearance_target")),
-    RewardTerm("orientation", reward_orientation, -0.2, ("projected_gravity",)),
-)
-"""Every reward term, in the column order of the per-term buffers."""
-
-REWARD_TERMS: tuple[str, ...] = tuple(t.name for t in TERMS)
 TERM_COUNT = len(TERMS)
 
 
-def check_table(terms: tuple[RewardTerm, ...]) -> None:
-    """Raise TypeError where a row reads a field :class:`RewardInputs` lacks or a name repeats."""
+def check_table(terms: tuple[RewardTerm, ...], functions: dict | None = None) -> None:
+    """Raise TypeError where a row has no function, reads a field :class:`RewardInputs` lacks, or
+    repeats a name."""
     fields = set(RewardInputs.vars)
     for term in terms:
+        term_function(term, functions)
         unknown = set(term.reads) - fields
         if unknown:
             raise TypeError(f"reward term {term.name!r} reads {sorted(unknown)}, which RewardInputs lacks")
@@ -206,12 +189,12 @@ check_table(TERMS)
 # ----------------------------------------------------------------------------- kernels
 
 
-def reward_kernel(terms: tuple[RewardTerm, ...], module: str | None = None):
-    """The fused reward kernel of ``terms`` (their functions unrolled in table order); ``module``
-    as ``wp.kernel``'s (``"unique"`` for a table built at run time, which then leaves this
-    module's compiled code alone)."""
-    check_table(terms)
-    funcs = tuple(t.func for t in terms)
+def reward_kernel(terms: tuple[RewardTerm, ...], functions: dict | None = None, module: str | None = None):
+    """The fused reward kernel of ``terms`` (their functions unrolled in table order; ``functions``
+    names any that are not ``reward_<name>`` here); ``module`` as ``wp.kernel``'s (``"unique"``
+    for a table built at run time, which then leaves this module's compiled code alone)."""
+    check_table(terms, functions)
+    funcs = tuple(term_function(t, functions) for t in terms)
     count = len(funcs)
 
     def compute_rewards(

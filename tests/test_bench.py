@@ -2,7 +2,7 @@
 
 import json
 
-from slr_warp.bench import main
+from slr_warp.tools.bench import main
 
 
 def test_benchmark_on_cpu_writes_json_and_table(tmp_path, capsys):
@@ -25,7 +25,7 @@ def test_benchmark_on_cpu_writes_json_and_table(tmp_path, capsys):
 
 
 def test_profile_split_knows_the_env_layer_kernels():
-    from slr_warp.throughput import project_kernel_names
+    from slr_warp.tools.throughput import project_kernel_names
 
     names = project_kernel_names()
     # the PD law (run every substep) and the fused reward kernel belong to the env layer
@@ -38,7 +38,7 @@ def test_profile_split_knows_the_env_layer_kernels():
 def test_solver_sweep_restores_the_caps_and_reports_iterations(tmp_path, capsys):
     import pytest
 
-    from slr_warp.throughput import solver_sweep
+    from slr_warp.tools.throughput import solver_sweep
 
     runs = solver_sweep(4, "cpu", 2, "plane", [(10, 20), (1, 3), (10, 20, 4)])
     assert [(r["iterations"], r["ls_iterations"], r["ccd_iterations"]) for r in runs] == [
@@ -70,7 +70,7 @@ def test_captured_timings_are_chosen_by_name(capsys):
     with pytest.raises(SystemExit):
         main(["--device", "cpu", "--captured", "graph"])
     assert "invalid choice: 'graph'" in capsys.readouterr().err
-    from slr_warp.throughput import bench_one
+    from slr_warp.tools.throughput import bench_one
 
-    with pytest.raises(ValueError, match="use one of both, policy, update, none"):
-        bench_one(2, "cpu", 2, 1, "plane", "slr", captured="graph")
+    with pytest.raises(ValueError, match="use some of policy, update"):
+        bench_one(2, "cpu", 2, 1, "plane", "slr", graphs=("graph",))

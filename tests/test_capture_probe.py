@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from slr_warp.capture_probe import main, probe_parts
+from slr_warp.tools.capture_probe import main, probe_parts
 from slr_warp.envs.factory import make_env
 from slr_warp.runners.config import train_config
 from slr_warp.runners.on_policy_runner import OnPolicyRunner

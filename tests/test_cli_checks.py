@@ -5,7 +5,7 @@ import zipfile
 
 import pytest
 
-from slr_warp import bench, capture_probe
+from slr_warp.tools import bench, capture_probe
 from slr_warp.cli.checks import input_problems, number_problems, output_problems, unwritable
 from slr_warp.cli.compare import main as compare_main
 from slr_warp.cli.evaluate import main as eval_main
@@ -77,10 +77,10 @@ def test_capture_probe_usage_errors(capsys):
 
 
 @pytest.mark.parametrize("module, argv, message", [
-    ("slr_warp.bench", ["--help"], "--solver-sweep"),
-    ("slr_warp.bench", ["--device", "cpu", "--steps", "0"], "--steps must be >= 1, got 0"),
-    ("slr_warp.bench", ["--device", "cpu", "--solver-sweep", "10"], "got '10'"),
-    ("slr_warp.capture_probe", ["--num-envs", "0"], "--num-envs must be >= 1"),
+    ("slr_warp.tools.bench", ["--help"], "--solver-sweep"),
+    ("slr_warp.tools.bench", ["--device", "cpu", "--steps", "0"], "--steps must be >= 1, got 0"),
+    ("slr_warp.tools.bench", ["--device", "cpu", "--solver-sweep", "10"], "got '10'"),
+    ("slr_warp.tools.capture_probe", ["--num-envs", "0"], "--num-envs must be >= 1"),
 ])
 def test_bench_and_probe_answer_usage_before_loading_torch_and_warp(module, argv, message):
     import subprocess

@@ -42,7 +42,7 @@ def test_a_run_may_resume_on_the_other_stream(tmp_path):
 
 
 def test_bench_records_the_stream_in_every_row(tmp_path, capsys):
-    from slr_warp.bench import main as bench_main
+    from slr_warp.tools.bench import main as bench_main
 
     out = tmp_path / "sweep.json"
     assert bench_main(["--device", "cpu", "--num-envs", "2", "--terrain", "plane", "--steps", "2",

@@ -321,7 +321,7 @@ def test_a_bad_foot_contact_name_is_a_clear_error():
 
 
 def test_bench_sweep_takes_the_foot_contact_and_records_it(tmp_path, capsys):
-    from slr_warp.bench import main
+    from slr_warp.tools.bench import main
 
     out = tmp_path / "sweep.json"
     assert main(["--device", "cpu", "--num-envs", "2", "--terrain", "flat", "--steps", "2", "--solver-sweep", "10,20",

@@ -1,4 +1,4 @@
-"""The package's shape: where imports may point, and no module-level import cycle."""
+"""The package's shape: where imports may point, no import cycle, no module too long."""
 
 from __future__ import annotations
 
@@ -53,9 +53,9 @@ def test_kernels_and_terrains_import_nothing_from_the_env_or_the_learning_code()
             assert not bad, f"{name} imports {sorted(bad)}"
 
 
-def test_no_module_level_import_cycle():
+def test_no_import_cycle_even_through_imports_inside_functions():
     mods = modules()
-    graph = {name: imports(name, path, set(mods), module_level_only=True) for name, path in mods.items()}
+    graph = {name: imports(name, path, set(mods), module_level_only=False) for name, path in mods.items()}
     graph = {n: {m for m in deps if not n.startswith(m + ".") and m != "slr_warp"} for n, deps in graph.items()}
     state: dict[str, int] = {}
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from slr_warp.bench import main as bench_main
+from slr_warp.tools.bench import main as bench_main
 from slr_warp.envs.config import validate
 from slr_warp.envs.factory import make_env
 from slr_warp.robots import go2

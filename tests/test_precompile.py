@@ -5,7 +5,7 @@ import re
 import pytest
 import warp as wp
 
-from slr_warp import precompile
+from slr_warp.tools import precompile
 from slr_warp.kernels import pd_control
 
 EM_CUDA = 190  # ELF machine number of NVIDIA CUDA binaries

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 import warp as wp
 
-from slr_warp.envs.rewards import REWARD_TERMS, RewardComputer, RewardConfig, paper_rewards, released_code_rewards
+from slr_warp.envs.config import RewardConfig, paper_rewards, released_code_rewards
+from slr_warp.envs.rewards import RewardComputer
+from slr_warp.kernels.reward_terms import REWARD_TERMS
 from slr_warp.kernels import rewards as rk
 
 DEVICE = "cpu"
@@ -323,8 +325,8 @@ def reward_planar_speed(s: rk.RewardInputs, env: int) -> float:
 
 def test_a_term_added_to_the_table_is_evaluated_beside_the_others():
     """The README's "extending" example: one function, one table row."""
-    terms = rk.TERMS + (rk.RewardTerm("planar_speed", reward_planar_speed, 0.3, ("base_lin_vel_b",)),)
-    kernel = rk.reward_kernel(terms, module="unique")
+    terms = rk.TERMS + (rk.RewardTerm("planar_speed", 0.3, ("base_lin_vel_b",)),)
+    kernel = rk.reward_kernel(terms, functions={"planar_speed": reward_planar_speed}, module="unique")
     cfg = dataclasses.replace(paper_rewards(), only_positive_rewards=False)
     s = random_state(seed=11)
     computer, reward, terms_before = run(cfg, s)
@@ -342,4 +344,7 @@ def test_a_term_added_to_the_table_is_evaluated_beside_the_others():
 
 def test_a_row_reading_an_unknown_input_is_refused():
     with pytest.raises(TypeError, match="lacks"):
-        rk.check_table(rk.TERMS + (rk.RewardTerm("x", reward_planar_speed, 1.0, ("base_speed",)),))
+        rk.check_table(rk.TERMS + (rk.RewardTerm("orientation_x", 1.0, ("base_speed",)),),
+                       {"orientation_x": reward_planar_speed})
+    with pytest.raises(TypeError, match="no function reward_base_speed"):
+        rk.check_table(rk.TERMS + (rk.RewardTerm("base_speed", 1.0, ("base_lin_vel_b",)),))

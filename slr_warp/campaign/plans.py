@@ -29,7 +29,7 @@ class Plan:
         quick_eval_envs, quick_eval_range, quick_eval_commands, quick_eval_hold_s, quick_eval_settle_s:
             the quick evaluation: envs, command half-width [m/s, rad/s], commands per env, and the
             seconds each is held / not measured after a change.
-        bench: (terrain, captured) pairs: one ``slr_warp.bench --profile`` run each, with
+        bench: (terrain, captured) pairs: one ``slr_warp.tools.bench --profile`` run each, with
             ``--captured`` as given (a failed graph capture can break the other graph of a process).
         bench_envs, bench_steps, bench_iterations: the benchmark's env count, env steps per timing
             and training iterations timed.

@@ -67,7 +67,7 @@ class StepContext:
 
 # ---------------------------------------------------------------------- benchmark
 def bench(ctx: StepContext, terrain: str, captured: str) -> bool:
-    """``python -m slr_warp.bench --profile`` for one terrain in a subprocess (a failed graph
+    """``python -m slr_warp.tools.bench --profile`` for one terrain in a subprocess (a failed graph
     capture cannot spoil the training process); False when it did not fit the budget."""
     name = f"bench_{terrain}"
     estimate = ctx.state.estimate("bench")
@@ -78,7 +78,7 @@ def bench(ctx: StepContext, terrain: str, captured: str) -> bool:
     results.mkdir(parents=True, exist_ok=True)
     out_json, log = results / f"{name}.json", results / f"{name}.log"
     plan = ctx.plan
-    command = [sys.executable, "-m", "slr_warp.bench", "--device", ctx.device, "--num-envs", str(plan.bench_envs),
+    command = [sys.executable, "-m", "slr_warp.tools.bench", "--device", ctx.device, "--num-envs", str(plan.bench_envs),
                "--terrain", terrain, "--algo", plan.algo, "--steps", str(plan.bench_steps),
                "--iterations", str(plan.bench_iterations), "--profile", "--captured", captured,
                "--json", str(out_json)]

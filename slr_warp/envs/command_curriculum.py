@@ -6,7 +6,7 @@ import numpy as np
 import warp as wp
 
 from slr_warp.envs.config import CommandConfig
-from slr_warp.envs.rewards import REWARD_TERMS
+from slr_warp.kernels.reward_terms import REWARD_TERMS
 from slr_warp.kernels import commands as cmd_k
 
 TRACKED_TERM = "tracking_lin_vel"

@@ -13,8 +13,53 @@ import typing
 from dataclasses import dataclass, field
 from typing import Literal
 
-from slr_warp.envs.rewards import RewardConfig, paper_rewards
+import numpy as np
+
+from slr_warp.kernels.reward_terms import REWARD_TERMS
+from slr_warp.kernels.reward_terms import TERMS as REWARD_TABLE
 from slr_warp.robots import go2
+
+
+def _weights(self) -> np.ndarray:
+    """Weights in ``REWARD_TERMS`` order, shape (K,), float32 (not yet dt-scaled)."""
+    return np.array([getattr(self, name) for name in REWARD_TERMS], dtype=np.float32)
+
+
+def _enabled_terms(self) -> tuple[str, ...]:
+    """Names of the terms with a non-zero weight, in ``REWARD_TERMS`` order."""
+    return tuple(name for name in REWARD_TERMS if getattr(self, name) != 0.0)
+
+
+RewardConfig = dataclasses.make_dataclass(
+    "RewardConfig",
+    [(t.name, float, dataclasses.field(default=t.weight)) for t in REWARD_TABLE] + [
+        # shaping scale sigma of both tracking terms [m^2/s^2 resp. rad^2/s^2]
+        ("tracking_sigma", float, dataclasses.field(default=0.25)),
+        # desired base height above the local terrain [m] (released code; the paper gives no number)
+        ("base_height_target", float, dataclasses.field(default=0.32)),
+        # desired foot z in the base frame [m] (released code; negative: below the base)
+        ("foot_clearance_target", float, dataclasses.field(default=-0.22)),
+        # clip each step's total reward at 0, as the released code does (legged_gym's
+        # only_positive_rewards) and the paper's curves come from; False: the plain sum of Table A1
+        ("only_positive_rewards", bool, dataclasses.field(default=True)),
+    ],
+    namespace={"weights": _weights, "enabled_terms": _enabled_terms},
+)
+RewardConfig.__module__ = __name__
+RewardConfig.__doc__ = """Reward weights per second of simulated time (one field per term of
+``kernels/reward_terms.py``'s ``TERMS``, defaults from the paper's Table A1; a weight of exactly 0
+turns its term off) and the shaping constants ``tracking_sigma``, ``base_height_target`` [m],
+``foot_clearance_target`` [m] and ``only_positive_rewards``."""
+
+
+def paper_rewards() -> RewardConfig:
+    """The paper's reward set (appendix Table A1; joint torques 0 as in the released code)."""
+    return RewardConfig()
+
+
+def released_code_rewards() -> RewardConfig:
+    """Table A1 with the released code's foot clearance weight (-0.5) instead of -0.01."""
+    return RewardConfig(foot_clearance=-0.5)
 
 
 @dataclass

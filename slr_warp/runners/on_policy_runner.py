@@ -10,7 +10,7 @@ from rich.console import Console
 
 from slr_warp.algorithms.captured_update import CapturedUpdate
 from slr_warp.algorithms.factory import build_algorithm_and_spec, build_storage
-from slr_warp.envs.rewards import REWARD_TERMS
+from slr_warp.kernels.reward_terms import REWARD_TERMS
 from slr_warp.kernels.resets import END_REASONS
 from slr_warp.runners import checkpoint as ckpt
 from slr_warp.runners.captured_act import CapturedAct

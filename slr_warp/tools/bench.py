@@ -1,4 +1,4 @@
-"""Throughput benchmark: ``python -m slr_warp.bench --device cuda --num-envs 1024 4096``.
+"""Throughput benchmark: ``python -m slr_warp.tools.bench --device cuda --num-envs 1024 4096``.
 
 For each env count it measures, in env-steps/s (one env step = ``decimation`` physics steps of
 every world): physics only (the solver substeps, graph-captured), the full env step eagerly and
@@ -18,11 +18,12 @@ from slr_warp.envs.config import CUDA_STREAMS, FOOT_CONTACTS, EnvConfig, SolverC
 from slr_warp.robots import go2
 from slr_warp.runners.config import ALGORITHMS
 
-CAPTURED_CHOICES = ("both", "policy", "update", "none")
+CAPTURED = {"both": ("policy", "update"), "policy": ("policy",), "update": ("update",), "none": ()}
+"""``--captured``: the CUDA graphs timed on the last size (both: the policy first)."""
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m slr_warp.bench", description=__doc__, allow_abbrev=False)
+    p = argparse.ArgumentParser(prog="python -m slr_warp.tools.bench", description=__doc__, allow_abbrev=False)
     p.add_argument("--device", default="cuda")
     p.add_argument("--num-envs", type=int, nargs="+", default=[1024, 4096, 8192, 16384])
     p.add_argument("--terrain", nargs="+", default=["plane"])
@@ -31,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--iterations", type=int, default=3, help="training iterations timed")
     p.add_argument("--json", default=None, help="write the results here")
     p.add_argument("--profile", action="store_true", help="also time every GPU kernel of an eager env step")
-    p.add_argument("--captured", choices=CAPTURED_CHOICES, default="both",
+    p.add_argument("--captured", choices=tuple(CAPTURED), default="both",
                    help="CUDA graph timings on the last size: policy step, minibatch update, both or none")
     p.add_argument("--solver-sweep", nargs="+", default=None, metavar="IT,LS[,CCD]",
                    help="only time the physics for these solver caps, e.g. 10,20 4,10 10,20,8 (CCD: the "
@@ -69,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
             terrain_from_spec(terrain)  # an unknown name or unreadable scene fails here, not after a size
     except (DeviceError, TerrainSpecError) as exc:
         p.error(str(exc))
-    from slr_warp.throughput import EnvVariant, bench_one, device_name
+    from slr_warp.tools.throughput import EnvVariant, bench_one, device_name
     args.variant = EnvVariant(tuple(args.non_colliding), args.foot_contact, args.cuda_stream)
     results = {"device": device_name(device), "date": time.strftime("%Y-%m-%d"), "command": " ".join(sys.argv), "runs": []}
     if caps:
@@ -80,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         # fails, torch's CUDA generator can stay unusable for the rest of the process
         last = (terrain, n) == sizes[-1]
         r = bench_one(n, device, args.steps, args.iterations, terrain, args.algo, args.profile,
-                      captured=args.captured if last else "none", variant=args.variant)
+                      graphs=CAPTURED[args.captured] if last else (), variant=args.variant)
         results["runs"].append(r)
         print(json.dumps(r), flush=True)
         _write_json(args.json, results)  # after every size, so that a run cut short keeps what it measured
@@ -111,7 +112,7 @@ def _parse_caps(items: list[str]) -> list[tuple[int, ...]]:
 
 
 def _main_sweep(args, caps: list[tuple[int, ...]], device: str, results: dict) -> int:
-    from slr_warp.throughput import solver_sweep
+    from slr_warp.tools.throughput import solver_sweep
 
     results["solver_sweep"] = []
     for terrain in args.terrain:

@@ -1,6 +1,6 @@
 """Which part of the rollout's policy step cannot be captured as a CUDA graph.
 
-``python -m slr_warp.capture_probe --device cuda --num-envs 1024 --json probe.json``
+``python -m slr_warp.tools.capture_probe --device cuda --num-envs 1024 --json probe.json``
 
 Capturing the whole policy step can fail with ``cudaErrorStreamCaptureInvalidated``, a message
 that names no op. This command captures the step's parts one at a time on the env's (Warp's)
@@ -99,7 +99,7 @@ def capture_part(part: Part, device: torch.device, warm_up: int = 3) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m slr_warp.capture_probe", description=__doc__, allow_abbrev=False,
+    p = argparse.ArgumentParser(prog="python -m slr_warp.tools.capture_probe", description=__doc__, allow_abbrev=False,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--device", default="cuda")
     p.add_argument("--num-envs", type=int, default=1024)

@@ -4,7 +4,7 @@ For each size, in env-steps/s (one env step = ``decimation`` physics steps of ev
 physics only (the solver substeps, graph-captured), the full env step eagerly and replayed as a
 graph, a rollout with policy inference, and whole training iterations (collection + learning);
 on CUDA also peak memory, the graph-captured policy and update, and a per-kernel profile. The
-command line and the table are :mod:`slr_warp.bench`.
+command line and the table are :mod:`slr_warp.tools.bench`.
 """
 
 from __future__ import annotations
@@ -19,12 +19,14 @@ import torch
 import warp as wp
 
 from slr_warp.algorithms.captured_update import CapturedUpdate
-from slr_warp.bench import CAPTURED_CHOICES
 from slr_warp.envs.config import EnvConfig, SolverConfig
 from slr_warp.envs.factory import make_env
 from slr_warp.runners.captured_act import CapturedAct
 from slr_warp.runners.config import train_config
 from slr_warp.runners.on_policy_runner import OnPolicyRunner
+
+GRAPHS = ("policy", "update")
+"""The CUDA graphs a benchmark can time: the captured policy step and the captured minibatch update."""
 
 
 def _sync(device: str) -> None:
@@ -104,12 +106,13 @@ def _show(out: dict, key: str, value) -> None:
 
 
 def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: str, algo: str,
-              profile: bool = False, captured: str = "both", variant: EnvVariant = EnvVariant()) -> dict:
-    """Every figure of one (terrain, env count); ``captured`` picks the CUDA-graph timings to add
-    on CUDA: "policy", "update", "both" (policy first) or "none"; ``variant``: the env options
-    changed for every figure (:class:`EnvVariant`)."""
-    if captured not in CAPTURED_CHOICES:
-        raise ValueError(f"captured={captured!r}: use one of {', '.join(CAPTURED_CHOICES)}")
+              profile: bool = False, graphs: tuple[str, ...] = GRAPHS, variant: EnvVariant = EnvVariant()) -> dict:
+    """Every figure of one (terrain, env count); ``graphs`` names the CUDA-graph timings to add on
+    CUDA, in that order (of :data:`GRAPHS`); ``variant``: the env options changed for every
+    figure (:class:`EnvVariant`)."""
+    unknown = [g for g in graphs if g not in GRAPHS]
+    if unknown:
+        raise ValueError(f"graphs {unknown}: use some of {', '.join(GRAPHS)}")
     t0 = time.perf_counter()
     cfg, env, zeros = _landed_env(num_envs, device, terrain, algo, variant)
     out = {"num_envs": num_envs, "terrain": terrain, "algo": algo, **variant.row()}
@@ -153,10 +156,10 @@ def bench_one(num_envs: int, device: str, steps: int, iterations: int, terrain: 
         out["warp_mempool_gib"] = wp.get_mempool_used_mem_current(device) / 2**30
         # last: a failed capture may leave torch's CUDA generator unusable, and then the other
         # capture fails for that reason alone; "policy" / "update" time one of them on its own
-        if captured in ("policy", "both"):
-            out.update(_captured_rollout(runner, steps, num_envs, device))
-        if captured in ("update", "both"):
-            out.update(_captured_learning(runner, iterations, device))
+        timings = {"policy": lambda: _captured_rollout(runner, steps, num_envs, device),
+                   "update": lambda: _captured_learning(runner, iterations, device)}
+        for graph in graphs:
+            out.update(timings[graph]())
     return out
 
 
