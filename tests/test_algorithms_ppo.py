@@ -1,4 +1,4 @@
-"""PPO: KL-adaptive learning rate, the update on random data, save/load, reproducibility."""
+"""PPO: KL-adaptive learning rate, the update on random data, state round trip, reproducibility."""
 
 import math
 
@@ -7,23 +7,36 @@ import torch
 
 from slr_warp.algorithms.config import AlgorithmConfig, PPOConfig, SLRConfig
 from slr_warp.algorithms.factory import build_algorithm, build_storage
-from slr_warp.algorithms.ppo import PPO, adaptive_learning_rate, adaptive_learning_rate_, gaussian_kl
+from slr_warp.algorithms.ppo import PPO, adaptive_learning_rate_, gaussian_kl
 from slr_warp.algorithms.storage import RolloutStorage
 from tiny_configs import SMALL
 
 OBS, ACT, HIST, ENVS, STEPS = 5, 2, 3, 8, 4
 
 
+def adaptive_learning_rate(learning_rate, kl, desired_kl, factor=1.5, lr_min=1e-5, lr_max=1e-2):
+    """rsl_rl's KL rule in plain Python, the reference for the on-device rule."""
+    if kl > 2.0 * desired_kl:
+        learning_rate = learning_rate / factor
+    elif 0.0 < kl < desired_kl / 2.0:
+        learning_rate = learning_rate * factor
+    return min(max(learning_rate, lr_min), lr_max)
+
+
 def test_adaptive_learning_rate_cases_and_clamping():
     desired = 0.01
-    assert adaptive_learning_rate(1e-3, 0.05, desired) == pytest.approx(
+
+    def device_rule(lr, kl, desired_kl):  # the on-device rule, read back
+        return float(adaptive_learning_rate_(torch.tensor(lr, dtype=torch.float64), torch.tensor(kl), desired_kl))
+
+    assert device_rule(1e-3, 0.05, desired) == pytest.approx(
         1e-3 / 1.5
     )  # kl > 2 * desired
-    assert adaptive_learning_rate(1e-3, 0.001, desired) == pytest.approx(1.5e-3)  # kl < desired / 2
-    assert adaptive_learning_rate(1e-3, 0.01, desired) == 1e-3  # in between: unchanged
-    assert adaptive_learning_rate(1e-3, 0.0, desired) == 1e-3  # unchanged policy: unchanged
-    assert adaptive_learning_rate(1.2e-5, 0.05, desired) == 1e-5  # 8e-6 clamped up
-    assert adaptive_learning_rate(8e-3, 0.001, desired) == 1e-2  # 1.2e-2 clamped down
+    assert device_rule(1e-3, 0.001, desired) == pytest.approx(1.5e-3)  # kl < desired / 2
+    assert device_rule(1e-3, 0.01, desired) == 1e-3  # in between: unchanged
+    assert device_rule(1e-3, 0.0, desired) == 1e-3  # unchanged policy: unchanged
+    assert device_rule(1.2e-5, 0.05, desired) == 1e-5  # 8e-6 clamped up
+    assert device_rule(8e-3, 0.001, desired) == 1e-2  # 1.2e-2 clamped down
 
 
 def test_gaussian_kl_by_hand():
@@ -123,15 +136,16 @@ def test_optimizer_holds_every_parameter_once():
     assert len(params) == len(list(ppo.policy.parameters())) == len({id(p) for p in params})
 
 
-def test_save_load_round_trip(tmp_path):
+def test_state_round_trip_through_a_file(tmp_path):
+    from slr_warp.runners.checkpoint import write_atomic
+
     ppo, _, _ = _trained(seed=0)
     ppo.learning_rate = 3.3e-4  # make the learning rate distinctive
-    ppo.save(tmp_path / "model.pt", iteration=7)
+    write_atomic(tmp_path / "model.pt", ppo.state_dict())
     torch.manual_seed(123)
     fresh = build_algorithm(_cfg(), OBS, ACT, HIST)
     assert not torch.equal(fresh.policy.encoder[0].weight, ppo.policy.encoder[0].weight)
-    state = fresh.load(tmp_path / "model.pt")
-    assert state["iteration"] == 7
+    fresh.load_state_dict(torch.load(tmp_path / "model.pt", weights_only=True))
     assert fresh.learning_rate == pytest.approx(3.3e-4)
     assert all(float(g["lr"]) == pytest.approx(3.3e-4) for g in fresh.optimizer.param_groups)
     for (name, a), b in zip(

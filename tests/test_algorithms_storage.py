@@ -6,6 +6,13 @@ import torch
 from slr_warp.algorithms.storage import RolloutStorage
 
 
+def add(storage, obs, history, actions, log_prob, values, action_mean, action_std, rewards, dones, time_outs,
+        next_history=None, extras=None):
+    """One rollout step, written in the runner's two phases (policy, then env)."""
+    storage.add_policy_step(obs, history, actions, log_prob, values, action_mean, action_std)
+    storage.add_env_step(rewards, dones, time_outs, next_history, extras)
+
+
 def _storage_with(rewards, values, dones, time_outs, **kwargs) -> RolloutStorage:
     """Storage of T=len(rewards) steps whose reward/value/done columns are given as (T, N)."""
     rewards, values = torch.tensor(rewards), torch.tensor(values)
@@ -13,7 +20,8 @@ def _storage_with(rewards, values, dones, time_outs, **kwargs) -> RolloutStorage
     steps, envs = rewards.shape
     storage = RolloutStorage(steps, envs, obs_dim=3, history_shape=(2, 3), action_dim=2, **kwargs)
     for t in range(steps):
-        storage.add(
+        add(
+            storage,
             obs=torch.zeros(envs, 3),
             history=torch.zeros(envs, 2, 3),
             actions=torch.zeros(envs, 2),
@@ -132,7 +140,8 @@ def test_minibatches_cover_each_epoch_and_keep_fields_aligned():
     storage = RolloutStorage(steps, envs, 1, (2, 1), 1, extra_fields={"tag": (1,)})
     for t in range(steps):
         ids = torch.arange(envs, dtype=torch.float32) + 10 * t  # unique id per sample
-        storage.add(
+        add(
+            storage,
             obs=ids[:, None],
             history=ids[:, None, None].expand(envs, 2, 1),
             actions=ids[:, None],
@@ -147,11 +156,8 @@ def test_minibatches_cover_each_epoch_and_keep_fields_aligned():
             extras={"tag": ids[:, None]},
         )
     storage.compute_returns(torch.zeros(envs), 0.99, 0.95)
-    batches = list(
-        storage.minibatches(
-            num_mini_batches=3, num_epochs=2, generator=torch.Generator().manual_seed(0)
-        )
-    )
+    indices = storage.minibatch_indices(num_mini_batches=3, num_epochs=2, generator=torch.Generator().manual_seed(0))
+    batches = [storage.gather(index) for index in indices]
     assert len(batches) == 6
     for epoch in range(2):
         ids = torch.cat([b.obs[:, 0] for b in batches[3 * epoch : 3 * epoch + 3]])

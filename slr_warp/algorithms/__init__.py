@@ -41,7 +41,6 @@ _SUBMODULE = {
     "PolicyEvaluation": "networks",
     "PolicyStep": "networks",
     "SLRActorCritic": "networks",
-    "adaptive_learning_rate": "ppo",
     "Extension": "ppo",
     "gaussian_kl": "ppo",
     "PPO": "ppo",

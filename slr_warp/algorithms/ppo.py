@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Iterable, Mapping
-from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import torch
@@ -57,27 +56,6 @@ def gaussian_kl(old_mean: Tensor, old_std: Tensor, mean: Tensor, std: Tensor) ->
     )
 
 
-def adaptive_learning_rate(
-    learning_rate: float,
-    kl: float,
-    desired_kl: float,
-    factor: float = 1.5,
-    lr_min: float = 1e-5,
-    lr_max: float = 1e-2,
-) -> float:
-    """rsl_rl's KL rule: divide by ``factor`` if kl > 2 * desired, multiply if
-    0 < kl < desired / 2, keep otherwise; the result is clamped to [lr_min, lr_max].
-
-    ``kl == 0`` (the first minibatch, where the policy still equals the rollout policy)
-    leaves the rate unchanged.
-    """
-    if kl > 2.0 * desired_kl:
-        learning_rate = learning_rate / factor
-    elif 0.0 < kl < desired_kl / 2.0:
-        learning_rate = learning_rate * factor
-    return min(max(learning_rate, lr_min), lr_max)
-
-
 @torch.no_grad()
 def adaptive_learning_rate_(
     learning_rate: Tensor,
@@ -87,7 +65,9 @@ def adaptive_learning_rate_(
     lr_min: float = 1e-5,
     lr_max: float = 1e-2,
 ) -> Tensor:
-    """:func:`adaptive_learning_rate` on a 0-d tensor, in place and without leaving the device.
+    """rsl_rl's KL rule on a 0-d tensor, in place and without leaving the device: divide by
+    ``factor`` if kl > 2 * desired, multiply if 0 < kl < desired / 2, keep otherwise (``kl == 0``,
+    the first minibatch, keeps it); clamp to [lr_min, lr_max].
 
     Reading the KL on the host every minibatch would stall the GPU until the CPU had queued the
     next step; the optimiser reads the rate from this tensor instead.
@@ -308,20 +288,3 @@ class PPO:
         if load_optimizer:
             self.optimizer.load_state_dict(state["optimizer"])
             self._set_learning_rate(float(state["learning_rate"]))
-
-    def save(self, path: str | Path, **extra: Any) -> None:
-        """Write :meth:`state_dict` (plus ``extra`` entries, e.g. the iteration) to ``path``."""
-        from slr_warp.runners.checkpoint import write_atomic
-
-        write_atomic(Path(path), {**self.state_dict(), **extra})  # readers never see a partial file
-
-    def load(
-        self,
-        path: str | Path,
-        map_location: str | torch.device | None = None,
-        load_optimizer: bool = True,
-    ) -> dict[str, Any]:
-        """Read a file written by :meth:`save`; returns the whole dict (for ``extra``)."""
-        state = torch.load(path, map_location=map_location, weights_only=True)
-        self.load_state_dict(state, load_optimizer=load_optimizer)
-        return state

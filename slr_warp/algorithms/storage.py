@@ -164,25 +164,6 @@ class RolloutStorage:
         self._copy_extras(extras)
         self.step += 1
 
-    def add(
-        self,
-        obs: Tensor,
-        history: Tensor | None,
-        actions: Tensor,
-        log_prob: Tensor,
-        values: Tensor,
-        action_mean: Tensor,
-        action_std: Tensor,
-        rewards: Tensor,
-        dones: Tensor,
-        time_outs: Tensor,
-        next_history: Tensor | None = None,
-        extras: Mapping[str, Tensor] | None = None,
-    ) -> None:
-        """Both phases at once; ``obs``/``history`` must be the pre-step values."""
-        self.add_policy_step(obs, history, actions, log_prob, values, action_mean, action_std)
-        self.add_env_step(rewards, dones, time_outs, next_history, extras)
-
     def clear(self) -> None:
         """Start a new rollout (buffers are overwritten, not freed)."""
         self.step = 0
@@ -220,23 +201,16 @@ class RolloutStorage:
             return None
         return tensor.reshape(self.batch_size, *tensor.shape[2:])
 
-    def minibatches(
+    def minibatch_indices(
         self, num_mini_batches: int, num_epochs: int = 1, generator: torch.Generator | None = None
-    ) -> Iterator[Batch]:
-        """Yield ``num_epochs * num_mini_batches`` shuffled minibatches.
+    ) -> Iterator[Tensor]:
+        """The sample indices (B,) int64 of ``num_epochs * num_mini_batches`` shuffled minibatches.
 
         Each epoch draws a fresh permutation of the T*N samples (on ``self.device``; pass a
         ``generator`` on that device for a private random stream) and splits it into
         ``num_mini_batches`` equal parts; ``T*N % num_mini_batches`` samples are left out of
-        that epoch.
+        that epoch. :meth:`gather` turns an index into a :class:`Batch`.
         """
-        for index in self.minibatch_indices(num_mini_batches, num_epochs, generator):
-            yield self.gather(index)
-
-    def minibatch_indices(
-        self, num_mini_batches: int, num_epochs: int = 1, generator: torch.Generator | None = None
-    ) -> Iterator[Tensor]:
-        """The sample indices (B,) int64 of each minibatch :meth:`minibatches` yields, in order."""
         size = self.minibatch_size(num_mini_batches)
         for _ in range(num_epochs):
             order = torch.randperm(self.batch_size, device=self.device, generator=generator)

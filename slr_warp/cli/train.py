@@ -52,7 +52,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--capture-update", action="store_true",
                    help="CUDA, one process: replay each PPO minibatch step as a CUDA graph (experimental)")
     p.add_argument("--verbose", action="store_true", help="keep Warp's start-up and kernel-loading messages")
-    p.add_argument("--headless", action="store_true", default=True, help="accepted for familiarity; always headless")
     return p
 
 
