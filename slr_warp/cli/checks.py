@@ -104,3 +104,16 @@ def input_problems(paths: dict[str, str | Path | None], want: str = "file") -> l
         elif want == "torch file" and not zipfile.is_zipfile(path):
             problems.append(f"{what} '{path}' is not a torch checkpoint or TorchScript file (those are zip archives)")
     return problems
+
+
+def start_device(name: str, verbose: bool = False) -> tuple[str | None, str | None]:
+    """Hide Warp's start-up messages (unless ``verbose``) and resolve the device ``name``:
+    ``(device, None)``, or ``(None, the one-line error)`` for a device that cannot be used."""
+    from slr_warp.envs.device import DeviceError, hide_warp_messages, resolve_device
+
+    if not verbose:
+        hide_warp_messages()
+    try:
+        return resolve_device(name), None
+    except DeviceError as exc:
+        return None, str(exc)

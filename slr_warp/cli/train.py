@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from slr_warp.cli.checks import number_problems, unwritable
+from slr_warp.cli.checks import number_problems, start_device, unwritable
 from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, SPAWNS, TERMINATIONS, validate
 from slr_warp.runners.config import ALGORITHMS, TrainConfig, train_config
 
@@ -154,15 +154,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    from slr_warp.envs.device import DeviceError, hide_warp_messages, resolve_device
-
-    if not args.verbose:
-        hide_warp_messages()
-
-    try:
-        device = resolve_device(args.device)
-    except DeviceError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    device, problem = start_device(args.device, args.verbose)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     problem = memory_problem(cfg, device)
     if problem:
