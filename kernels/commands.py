@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import warp as wp
 
+from .observations import OBS_COMMANDS
 from .random_streams import SITE_COMMANDS, stream_seed
 
 
@@ -151,6 +152,6 @@ def set_commands_kernel(
         scale = lin_scale
         if k == 2:
             scale = yaw_scale
-        obs[env, 6 + k] = c[k] * scale
+        obs[env, OBS_COMMANDS + k] = c[k] * scale
         for t in range(first, rows):
-            history[env, t, 6 + k] = c[k] * scale
+            history[env, t, OBS_COMMANDS + k] = c[k] * scale

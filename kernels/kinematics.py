@@ -6,6 +6,11 @@ import warp as wp
 
 from .terrain_height import terrain_height_at
 
+# A free joint's coordinates in ``joint_q``: position (3) and quaternion x, y, z, w (4); its
+# velocities in ``joint_qd``: linear (3) and angular (3). The actuated joints follow.
+FREE_JOINT_COORDS = wp.constant(7)
+FREE_JOINT_DOFS = wp.constant(6)
+
 
 @wp.kernel
 def joint_state_kernel(
@@ -19,8 +24,8 @@ def joint_state_kernel(
 ):
     """Actuated joint positions [rad] and velocities [rad/s] as (N, 12); launch dim (N, 12)."""
     env, j = wp.tid()
-    joint_pos[env, j] = joint_q[env * coord_stride + 7 + j]
-    joint_vel[env, j] = joint_qd[env * dof_stride + 6 + j]
+    joint_pos[env, j] = joint_q[env * coord_stride + FREE_JOINT_COORDS + j]
+    joint_vel[env, j] = joint_qd[env * dof_stride + FREE_JOINT_DOFS + j]
 
 
 @wp.kernel

@@ -1,8 +1,9 @@
 """Base-frame quantities, the 45-dim proprioceptive observation and its history buffer.
 
-Observation layout (``OBS_DIM = 45``): base angular velocity in the body frame (3, scaled),
-projected gravity (3), commands vx, vy, yaw rate (3, scaled), joint position minus default (12,
-scaled), joint velocity (12, scaled), previous action (12). Noise is uniform in scaled units.
+Observation layout (:data:`OBS_TERMS`, ``OBS_DIM = 45``): base angular velocity in the body frame
+(3, scaled), projected gravity (3), commands vx, vy, yaw rate (3, scaled), joint position minus
+default (12, scaled), joint velocity (12, scaled), previous action (12). Noise is uniform in
+scaled units.
 
 The history o^H holds the ``H`` most recent observations oldest to newest at a fixed address, so
 that a torch view of it never moves (CUDA graphs can capture a policy reading it). Each step shifts
@@ -14,10 +15,31 @@ from __future__ import annotations
 
 import warp as wp
 
+from .kinematics import FREE_JOINT_COORDS, FREE_JOINT_DOFS
 from .random_streams import SITE_OBS_NOISE, stream_seed
 
-OBS_DIM = 45
 JOINT_COUNT = 12
+OBS_TERMS: tuple[tuple[str, int], ...] = (
+    ("base_ang_vel", 3),
+    ("projected_gravity", 3),
+    ("commands", 3),
+    ("joint_pos", JOINT_COUNT),
+    ("joint_vel", JOINT_COUNT),
+    ("last_actions", JOINT_COUNT),
+)
+"""o_t's terms and their sizes, in layout order (the encoder's input contract)."""
+OBS_SLICES: dict[str, slice] = {}
+for _name, _size in OBS_TERMS:
+    _start = sum(s.stop - s.start for s in OBS_SLICES.values())
+    OBS_SLICES[_name] = slice(_start, _start + _size)
+OBS_DIM = sum(size for _, size in OBS_TERMS)
+
+# first index of each term after the first, for the kernels
+OBS_GRAVITY = wp.constant(OBS_SLICES["projected_gravity"].start)
+OBS_COMMANDS = wp.constant(OBS_SLICES["commands"].start)
+OBS_JOINT_POS = wp.constant(OBS_SLICES["joint_pos"].start)
+OBS_JOINT_VEL = wp.constant(OBS_SLICES["joint_vel"].start)
+OBS_ACTIONS = wp.constant(OBS_SLICES["last_actions"].start)
 
 
 @wp.func
@@ -89,20 +111,20 @@ def observation_kernel(
     if only_masked != 0 and env_mask[env] == 0:
         return
     value = float(0.0)
-    if k < 3:
+    if k < OBS_GRAVITY:
         value = base_ang_vel_b[env][k]
-    elif k < 6:
-        value = projected_gravity[env][k - 3]
-    elif k < 9:
-        value = commands[env][k - 6]
-    elif k < 21:
-        j = k - 9
-        value = joint_q[env * coord_stride + 7 + j] - default_joint_pos[j]
-    elif k < 33:
-        j = k - 21
-        value = joint_qd[env * dof_stride + 6 + j]
+    elif k < OBS_COMMANDS:
+        value = projected_gravity[env][k - OBS_GRAVITY]
+    elif k < OBS_JOINT_POS:
+        value = commands[env][k - OBS_COMMANDS]
+    elif k < OBS_JOINT_VEL:
+        j = k - OBS_JOINT_POS
+        value = joint_q[env * coord_stride + FREE_JOINT_COORDS + j] - default_joint_pos[j]
+    elif k < OBS_ACTIONS:
+        j = k - OBS_JOINT_VEL
+        value = joint_qd[env * dof_stride + FREE_JOINT_DOFS + j]
     else:
-        value = last_actions[env, k - 33]
+        value = last_actions[env, k - OBS_ACTIONS]
     out = value * obs_scales[k]
     if add_noise != 0:
         rng = wp.rand_init(stream_seed(seed, step_counter[0], SITE_OBS_NOISE), env * OBS_DIM + k)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import warp as wp
 
+from .kinematics import FREE_JOINT_COORDS, FREE_JOINT_DOFS
 from .random_streams import SITE_EPISODE_START, SITE_RESET, stream_seed
 
 
@@ -171,13 +172,13 @@ def reset_state_kernel(
     joint_q[c + 4] = q[1]
     joint_q[c + 5] = q[2]
     joint_q[c + 6] = q[3]
-    for j in range(coord_stride - 7):
-        joint_q[c + 7 + j] = default_joint_pos[j] * wp.randf(rng, joint_pos_factor[0], joint_pos_factor[1])
+    for j in range(coord_stride - FREE_JOINT_COORDS):
+        joint_q[c + FREE_JOINT_COORDS + j] = default_joint_pos[j] * wp.randf(rng, joint_pos_factor[0], joint_pos_factor[1])
     for i in range(3):
         joint_qd[d + i] = wp.randf(rng, -base_lin_vel, base_lin_vel)
         joint_qd[d + 3 + i] = wp.randf(rng, -base_ang_vel, base_ang_vel)
-    for j in range(dof_stride - 6):
-        joint_qd[d + 6 + j] = 0.0
+    for j in range(dof_stride - FREE_JOINT_DOFS):
+        joint_qd[d + FREE_JOINT_DOFS + j] = 0.0
     episode_step[env] = 0
 
 
