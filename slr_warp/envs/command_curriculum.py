@@ -62,6 +62,9 @@ class CommandCurriculum:
             device=self.ranges.device,
         )
 
+    def carried_arrays(self) -> dict[str, wp.array]:
+        return {"command_ranges": self.ranges, "command_curriculum_tally": self.tally}
+
     def max_lin_vel_x(self) -> float | None:
         """Upper bound of the forward command range [m/s] (host sync), or None with the curriculum off."""
         if not self.cfg.curriculum:

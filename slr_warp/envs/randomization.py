@@ -132,3 +132,20 @@ class DomainRandomizer:
             outputs=[joint_qd, self.external_force, self.external_force_left],
             device=self.device,
         )
+
+    def restart(self) -> None:
+        """Clear the external force (as before the first step)."""
+        self.external_force.zero_()
+        self.external_force_left.zero_()
+
+    def carried_arrays(self) -> dict[str, wp.array]:
+        """The per-env draws and the model properties they changed (the solver's contact damping included)."""
+        m = self.model
+        return {
+            "delay": self.delay, "external_force": self.external_force,
+            "external_force_left": self.external_force_left, "friction": self.friction,
+            "restitution": self.restitution, "payload": self.payload, "com_offset": self.com_offset,
+            "body_mass": m.body_mass, "body_inv_mass": m.body_inv_mass, "body_com": m.body_com,
+            "body_inertia": m.body_inertia, "body_inv_inertia": m.body_inv_inertia,
+            "shape_material_mu": m.shape_material_mu, "geom_solref": self.solver.mjw_model.geom_solref,
+        }

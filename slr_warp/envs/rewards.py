@@ -71,6 +71,8 @@ class RewardComputer:
                                            reset envs divided by the episode length [1/s]
         reset_count        (1,)   int32    number of envs in the last reset_episode_sums() mask
         term_totals        (K,)   float32  their summed episode sums per term
+    and torch views of the first, second, fourth and fifth: ``reward_t``, ``term_values_t``,
+    ``episode_term_means_t``, ``reset_count_t``.
     """
 
     term_names = REWARD_TERMS
@@ -100,6 +102,9 @@ class RewardComputer:
         self.episode_term_means = wp.zeros(k, dtype=float, device=self.device)
         self.reset_count = wp.zeros(1, dtype=wp.int32, device=self.device)
         self.term_totals = wp.zeros(k, dtype=float, device=self.device)
+        t = wp.to_torch  # torch views, made once (shared memory)
+        self.reward_t, self.term_values_t = t(self.reward), t(self.term_values)
+        self.episode_term_means_t, self.reset_count_t = t(self.episode_term_means), t(self.reset_count)
 
     def compute(self) -> wp.array:
         """Evaluate every term for every env from the current inputs; returns ``self.reward``."""
@@ -142,6 +147,13 @@ class RewardComputer:
             device=self.device,
         )
         return self.episode_term_means
+
+    def restart(self) -> None:
+        """Zero the running episode sums (as before the first step)."""
+        self.episode_sums.zero_()
+
+    def carried_arrays(self) -> dict[str, wp.array]:
+        return {"episode_sums": self.episode_sums}
 
 
 def _inputs_struct(arrays: dict[str, wp.array], n: int) -> RewardInputs:

@@ -37,6 +37,11 @@ class HeightGrid:
         self.device = self.heights.device
 
     @classmethod
+    def flat(cls, device=None) -> "HeightGrid":
+        """Flat ground at z = 0: a 2 x 2 grid of zeros (lookups clamp to it)."""
+        return cls(np.zeros((2, 2), np.float32), (-1.0, -1.0), 2.0, device=device)
+
+    @classmethod
     def from_terrain(cls, terrain, device=None) -> "HeightGrid":
         """From a ``slr_warp.terrains.Terrain`` (or anything with heights, origin_xy, horizontal_scale)."""
         return cls(terrain.heights, terrain.origin_xy, terrain.horizontal_scale, device=device)
@@ -209,6 +214,11 @@ class HeightfieldTerrain:
     def mean_level(self) -> float:
         """Mean terrain level over envs (host sync)."""
         return float(self.curriculum.mean_level.numpy()[0])
+
+    def carried_arrays(self) -> dict[str, wp.array]:
+        """The curriculum's levels, random streams and mean level (the spawn origins are the env's)."""
+        c = self.curriculum
+        return {"terrain_levels": c.levels, "terrain_rng": c.rng_state, "terrain_mean_level": c.mean_level}
 
 
 class TerrainSpecError(ValueError):
