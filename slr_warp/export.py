@@ -37,7 +37,8 @@ from torch import Tensor, nn
 from slr_warp.algorithms.methods.policy import LatentActorCritic
 from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic
 from slr_warp.envs.config import EnvConfig
-from slr_warp.envs.go2_env import joint_action_scales, observation_scales
+from slr_warp.envs.observations import observation_scales
+from slr_warp.envs.pd_control import joint_action_scales
 from slr_warp.robots import go2
 from slr_warp.runners.checkpoint import replace_atomically
 

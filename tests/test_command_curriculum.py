@@ -21,11 +21,11 @@ def make_env(threshold, num_envs=4):
 
 def run(env, steps):
     """Ranges (steps + 1, 2, 2) before and after every step, step counters before each step."""
-    ranges, counters = [env.command_curriculum.ranges.numpy().copy()], []
+    ranges, counters = [env.command_generator.curriculum.ranges.numpy().copy()], []
     for _ in range(steps):
         counters.append(int(env.step_counter.numpy()[0]))
         env.step(torch.zeros(env.num_envs, 12))
-        ranges.append(env.command_curriculum.ranges.numpy().copy())
+        ranges.append(env.command_generator.curriculum.ranges.numpy().copy())
         lo_hi = ranges[-1]
         cmd = env.commands_t.numpy()
         assert np.all(cmd[:, 0] >= lo_hi[0, 0] - 1e-6) and np.all(cmd[:, 0] <= lo_hi[0, 1] + 1e-6)
@@ -35,7 +35,7 @@ def run(env, steps):
 
 def test_ranges_widen_by_one_step_once_per_episode_length_when_tracking_passes():
     env = make_env(threshold=1e-4)  # any episode with some tracking reward passes
-    np.testing.assert_allclose(env.command_curriculum.ranges.numpy(), [[-0.5, 0.5], [-0.5, 0.5]])
+    np.testing.assert_allclose(env.command_generator.curriculum.ranges.numpy(), [[-0.5, 0.5], [-0.5, 0.5]])
     ranges, counters = run(env, 32)
     changed = [i for i in range(32) if not np.array_equal(ranges[i + 1], ranges[i])]
     assert changed, "the ranges never widened"

@@ -43,15 +43,16 @@ def test_shapes_dtypes_and_devices(env):
 
 
 def test_torch_views_share_memory_with_warp(env):
-    pairs = [(env.obs_t, env.obs), (env.history_t, env.history), (env.actions_t, env.actions),
-             (env.reward_t, env.reward), (env.done_t, env.done)]
+    pairs = [(env.obs_t, env.observations.obs), (env.history_t, env.observations.history),
+             (env.actions_t, env.pd_control.actions), (env.reward_t, env.reward_computer.reward),
+             (env.done_t, env.episodes.done)]
     for tensor, array in pairs:
         assert tensor.data_ptr() == array.ptr
     env.step(torch.zeros(N, 12))
-    np.testing.assert_array_equal(env.obs_t.numpy(), env.obs.numpy())
+    np.testing.assert_array_equal(env.obs_t.numpy(), env.observations.obs.numpy())
     # writing through torch is seen by Warp
     env.actions_t.fill_(0.5)
-    assert np.all(env.actions.numpy() == 0.5)
+    assert np.all(env.pd_control.actions.numpy() == 0.5)
 
 
 def test_history_holds_the_last_observations_in_order(env):
@@ -278,8 +279,8 @@ def test_released_control_filters_and_scales_the_joint_targets():
     env.reset(reset)
     env.step(a2)
     prev = torch.where(reset[:, None], torch.zeros_like(a1), a1)  # a_(t-1) = 0 after a reset
-    torch.testing.assert_close(wp.to_torch(env.joint_targets), default + scale * (0.8 * a2 + 0.2 * prev))
-    assert env.kp.numpy().min() == env.kp.numpy().max() == 40.0  # evaluation copy: no randomisation
+    torch.testing.assert_close(wp.to_torch(env.pd_control.joint_targets), default + scale * (0.8 * a2 + 0.2 * prev))
+    assert env.pd_control.kp.numpy().min() == env.pd_control.kp.numpy().max() == 40.0  # evaluation copy: no randomisation
 
 
 @pytest.mark.parametrize("graph", [True, False])
@@ -334,7 +335,7 @@ def test_released_spawn_starts_robots_in_any_orientation_and_needs_the_released_
     env.reset()
     up = -env.projected_gravity.numpy()[:, 2]  # body z . world z
     assert up.min() < 0.0 < up.max() and (up < 0.9).sum() >= 8  # most robots start far from upright
-    h = env.base_pos.numpy()[:, 2] - env.spawn_origin.numpy()[:, 2]
+    h = env.base_pos.numpy()[:, 2] - env.episodes.spawn_origin.numpy()[:, 2]
     assert np.all(h >= 0.42 - 1e-5) and np.all(h <= 0.62 + 1e-5) and np.ptp(h) > 0.05
     # evaluation always starts upright at the nominal height
     ev = go2_eval_env(dataclasses.replace(go2_env(), init_state=SPAWNS["released"](),

@@ -24,7 +24,7 @@ def test_rough_grid_runs_without_nans_and_the_curriculum_moves_levels():
     start = curriculum.levels.numpy().copy()
     assert start.min() >= 0 and start.max() <= 5
     # every env spawns on its cell: base above the cell origin
-    origins = env.spawn_origin.numpy()
+    origins = env.episodes.spawn_origin.numpy()
     assert np.all(np.abs(env.base_pos.numpy()[:, :2] - origins[:, :2]) <= 1.0 + 1e-5)
     generator = torch.Generator().manual_seed(0)
     levels_seen = [start]
@@ -45,7 +45,7 @@ def test_rough_grid_runs_without_nans_and_the_curriculum_moves_levels():
     assert not np.any(changed & ~np.array(dones)), "levels moved for envs that were not reset"
     assert env.mean_terrain_level() == pytest.approx(levels_seen[-1].mean(), abs=1e-5)
     # the base height above the terrain is measured against the heightfield, not z = 0
-    assert np.all(np.abs(env.base_height.numpy()) < 0.6)
+    assert np.all(np.abs(env.kinematics.base_height.numpy()) < 0.6)
 
 
 def test_env_runs_on_a_usd_scene_from_the_terrain_cli(tmp_path):
@@ -81,9 +81,9 @@ def test_a_diverged_world_keeps_its_terrain_level_however_far_it_was_thrown():
     qd[2, 0] = 1.0e4  # world 2 blows up
     wp.copy(env.state_0.joint_q, wp.array(q.ravel(), dtype=float))
     wp.copy(env.state_0.joint_qd, wp.array(qd.ravel(), dtype=float))
-    steps = env.episode_step.numpy()
+    steps = env.episodes.episode_step.numpy()
     steps[1:3] = env.max_episode_steps - 1  # both episodes end in the next step
-    wp.copy(env.episode_step, wp.array(steps, dtype=wp.int32))
+    wp.copy(env.episodes.episode_step, wp.array(steps, dtype=wp.int32))
     _, _, done, _ = env.step(torch.zeros(4, 12))
     assert done[1] and done[2] and not done[0] and not done[3]
     assert env.diverged_worlds() == 1 and env.episode_end_reasons()["diverged"][2]

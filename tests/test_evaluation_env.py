@@ -65,7 +65,7 @@ def _mujoco_state(env, world: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_sim2sim_observation_matches_the_env(env):
-    from slr_warp.envs.go2_env import observation_scales
+    from slr_warp.envs.observations import observation_scales
     from slr_warp.evaluation.sim2sim import observation
 
     env.reset()
@@ -110,7 +110,8 @@ def test_sim2sim_targets_match_the_env_with_the_released_control():
     import warp as wp
 
     from slr_warp.envs.config import CONTROLS, go2_env, go2_eval_env
-    from slr_warp.envs.go2_env import Go2Env, joint_action_scales
+    from slr_warp.envs.go2_env import Go2Env
+    from slr_warp.envs.pd_control import joint_action_scales
     from slr_warp.evaluation.sim2sim import targets_and_action
 
     cfg = dataclasses.replace(go2_eval_env(go2_env(num_envs=1, seed=2)), use_cuda_graph=False,
@@ -122,7 +123,7 @@ def test_sim2sim_targets_match_the_env_with_the_released_control():
     env.step(a2)
     default, scale = np.asarray(go2.DEFAULT_JOINT_POS), joint_action_scales(cfg).astype(np.float64)
     target, action = targets_and_action(a2[0].numpy(), True, a1[0].numpy(), default, scale, 0.2, 100.0)
-    np.testing.assert_allclose(target, wp.to_torch(env.joint_targets)[0].numpy(), atol=1e-6)
+    np.testing.assert_allclose(target, wp.to_torch(env.pd_control.joint_targets)[0].numpy(), atol=1e-6)
     np.testing.assert_array_equal(action, a2[0].numpy())
     same, inverted = targets_and_action(target, False, a1[0].numpy(), default, scale, 0.2, 100.0)
     np.testing.assert_array_equal(same, target)

@@ -9,7 +9,7 @@ import torch
 from slr_warp.algorithms.config import NetworkConfig
 from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic
 from slr_warp.envs.config import go2_env
-from slr_warp.envs.go2_env import observation_scales
+from slr_warp.envs.observations import observation_scales
 from slr_warp.evaluation.loading import EvaluationError
 from slr_warp.export import DeployablePolicy, export_policy, policy_metadata
 from slr_warp.robots import go2

@@ -265,7 +265,7 @@ def _foot_contacts(env, field_names=("geom", "worldid", "dist", "frame")):
     d = env.solver.mjw_data
     k = int(d.nacon.numpy()[0])
     geom = d.contact.geom.numpy()[:k]
-    classes = env.geom_class.numpy()
+    classes = env.contacts.geom_class.numpy()
     foot = (classes[geom[:, 1]] >= 0) & (classes[geom[:, 1]] < 4)
     return tuple(getattr(d.contact, name).numpy()[:k][foot] for name in field_names)
 
@@ -372,7 +372,7 @@ def test_feet_that_are_not_spheres_or_do_not_touch_the_terrain_are_refused():
     from slr_warp.envs.scene import geom_foot_ids
 
     env = _standing_env("flat", "surface")
-    trunk = int(np.flatnonzero(env.geom_class.numpy() == 4)[0])
+    trunk = int(np.flatnonzero(env.contacts.geom_class.numpy() == 4)[0])
     with pytest.raises(ValueError, match=f"geoms \\[{trunk}\\] are not spheres"):
         FootSurfaceContact(env.solver, [trunk], "cpu")
     feet = geom_foot_ids(env.solver, env.layout)

@@ -54,7 +54,7 @@ def test_excluded_geoms_leave_mujoco_but_not_the_model():
     np.testing.assert_array_equal(lean.model.body_mass.numpy(), full.model.body_mass.numpy())
     np.testing.assert_array_equal(lean.model.body_inertia.numpy(), full.model.body_inertia.numpy())
     # feet and trunk are still found, so contact observations and the fall termination work
-    classes = lean.geom_class.numpy()
+    classes = lean.contacts.geom_class.numpy()
     assert sorted(classes[(classes >= 0) & (classes < 4)]) == [0, 1, 2, 3]
     for _ in range(20):
         obs, reward, _, _ = lean.step(torch.zeros(lean.num_envs, 12))

@@ -4,7 +4,7 @@ import numpy as np
 import warp as wp
 
 from slr_warp.envs.config import EnvConfig
-from slr_warp.envs.go2_env import observation_scales
+from slr_warp.envs.observations import observation_scales
 from slr_warp.kernels import observations as obs_k
 
 N, H, D, COORD, DOF = 4, 10, 45, 19, 18

@@ -81,5 +81,5 @@ def test_privileged_of_a_reset_world_describes_its_new_episode():
     # world 0 respawned at 0.42 m: feet about 0.1 m up, no contact; world 1 untouched
     assert torch.all(e[0, 6:] == 0) and torch.all(e[0, 2:6] > 0.05)
     assert torch.all(e[1, 6:] == 1)
-    fk_feet = env.foot_pos_w.numpy()[0, :, 2]
+    fk_feet = env.kinematics.foot_pos_w.numpy()[0, :, 2]
     assert np.all(fk_feet > 0.07)

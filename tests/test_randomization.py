@@ -8,7 +8,8 @@ import torch
 import warp as wp
 
 from slr_warp.envs.config import RandomizationConfig, go2_env, go2_eval_env, no_randomization, released_randomization
-from slr_warp.envs.go2_env import Go2Env, observation_scales
+from slr_warp.envs.go2_env import Go2Env
+from slr_warp.envs.observations import observation_scales
 from slr_warp.kernels import randomization as dr_k
 from slr_warp.robots import go2
 
@@ -99,9 +100,9 @@ def test_released_preset_draws_the_released_ranges_and_keeps_link_masses_nominal
     expected = np.repeat(nominal[None], N, axis=0)
     expected[:, lay.base_body] += payload  # the payload is the only mass change
     np.testing.assert_allclose(mass, expected, rtol=1e-6, atol=1e-6)
-    assert covers(env.kp.numpy().ravel() / go2.KP, 0.9, 1.1)
-    assert covers(env.kd.numpy().ravel() / go2.KD, 0.9, 1.1)
-    assert covers(env.motor_strength.numpy().ravel(), 0.9, 1.1)
+    assert covers(env.pd_control.kp.numpy().ravel() / go2.KP, 0.9, 1.1)
+    assert covers(env.pd_control.kd.numpy().ravel() / go2.KD, 0.9, 1.1)
+    assert covers(env.pd_control.motor_strength.numpy().ravel(), 0.9, 1.1)
     assert np.all(env.randomizer.delay.numpy() == 0)
     r = env.cfg.randomization
     assert not (r.restitution or r.external_force or r.delay) and r.push
@@ -127,9 +128,9 @@ def test_restitution_sets_contact_damping_ratio(env):
 
 def test_actuation_samples_in_range_and_only_reset_envs_resample(env):
     r = env.cfg.randomization
-    kp = env.kp.numpy().copy()
-    kd = env.kd.numpy().copy()
-    strength = env.motor_strength.numpy().copy()
+    kp = env.pd_control.kp.numpy().copy()
+    kd = env.pd_control.kd.numpy().copy()
+    strength = env.pd_control.motor_strength.numpy().copy()
     delay = env.randomizer.delay.numpy().copy()
     assert covers(kp.ravel() / go2.KP, *r.kp_factor)
     assert covers(kd.ravel() / go2.KD, *r.kd_factor)
@@ -139,25 +140,25 @@ def test_actuation_samples_in_range_and_only_reset_envs_resample(env):
     mask[::3] = True
     env.step(torch.full((N, 12), 0.5))  # targets away from the default pose
     env.reset(torch.as_tensor(mask))
-    kp2, kd2, s2 = env.kp.numpy(), env.kd.numpy(), env.motor_strength.numpy()
+    kp2, kd2, s2 = env.pd_control.kp.numpy(), env.pd_control.kd.numpy(), env.pd_control.motor_strength.numpy()
     np.testing.assert_array_equal(kp2[~mask], kp[~mask])
     np.testing.assert_array_equal(kd2[~mask], kd[~mask])
     np.testing.assert_array_equal(s2[~mask], strength[~mask])
     assert np.all(kp2[mask] != kp[mask])
     # the reset worlds' previous PD targets start at the default pose, the others keep theirs
-    prev, default = env.joint_targets_prev.numpy(), env.default_joint_pos.numpy()
+    prev, default = env.pd_control.joint_targets_prev.numpy(), env.pd_control.default_joint_pos.numpy()
     np.testing.assert_allclose(prev[mask], np.tile(default, (mask.sum(), 1)), atol=1e-6)
     assert np.all(np.abs(prev[~mask] - default) > 0.01)
 
 
 def test_configured_pd_gains_are_the_nominal_that_the_factors_scale():
     plain = build(num_envs=8, randomization=no_randomization(), kp=40.0, kd=1.0)
-    np.testing.assert_array_equal(plain.kp.numpy(), np.full((8, 12), 40.0, np.float32))
-    np.testing.assert_array_equal(plain.kd.numpy(), np.full((8, 12), 1.0, np.float32))
+    np.testing.assert_array_equal(plain.pd_control.kp.numpy(), np.full((8, 12), 40.0, np.float32))
+    np.testing.assert_array_equal(plain.pd_control.kd.numpy(), np.full((8, 12), 1.0, np.float32))
     drawn = build(kp=40.0, kd=1.0)
     r = drawn.cfg.randomization
-    assert covers(drawn.kp.numpy().ravel() / 40.0, *r.kp_factor)
-    assert covers(drawn.kd.numpy().ravel() / 1.0, *r.kd_factor)
+    assert covers(drawn.pd_control.kp.numpy().ravel() / 40.0, *r.kp_factor)
+    assert covers(drawn.pd_control.kd.numpy().ravel() / 1.0, *r.kd_factor)
     with pytest.raises(ValueError, match="kp and kd must be finite and > 0"):
         build(num_envs=2, kd=0.0)
 
@@ -168,8 +169,8 @@ def test_same_seed_same_draws_other_seed_other_draws():
         x, y, z = (getattr(e.randomizer, name).numpy() for e in (a, b, c))
         np.testing.assert_array_equal(x, y)
         assert not np.allclose(x, z)
-    np.testing.assert_array_equal(a.kp.numpy(), b.kp.numpy())
-    assert not np.allclose(a.kp.numpy(), c.kp.numpy())
+    np.testing.assert_array_equal(a.pd_control.kp.numpy(), b.pd_control.kp.numpy())
+    assert not np.allclose(a.pd_control.kp.numpy(), c.pd_control.kp.numpy())
 
 
 def test_heavier_payload_stands_lower():
@@ -247,7 +248,7 @@ def test_env_applies_the_disturbance_for_one_physics_step_every_interval():
         env.step(torch.zeros(4, 12))
         lefts.append(env.randomizer.external_force_left.numpy().copy())
         forces.append(env.randomizer.external_force.numpy().copy())
-    steps = env.episode_step.numpy()
+    steps = env.episodes.episode_step.numpy()
     assert np.all(steps == 17), "no env may have been reset in this test"
     lefts, forces = np.array(lefts), np.array(forces)
     # after step k (episode_step k + 1) a force is drawn when k + 1 is a multiple of 8

@@ -18,7 +18,7 @@ def test_most_robots_stand_for_a_second_with_zero_action_under_default_randomiza
     zeros = torch.zeros(cfg.env.num_envs, env.num_actions)
     for _ in range(50):  # 1 s at 50 Hz, landing from the spawn height included
         env.step(zeros)
-        fell |= env.terminated.numpy() > 0
+        fell |= env.episodes.terminated.numpy() > 0
     # some fall legitimately (Kp and motor strength drawn at 0.8x with a 3 kg payload sag onto the trunk)
     assert fell.mean() < 0.2, f"{fell.mean():.0%} of the robots fell within 1 s with a zero action"
     assert env.diverged_worlds() == 0

@@ -4,11 +4,12 @@
 Warp arrays. One step = actions -> joint targets, ``decimation`` physics substeps each with a PD
 torque kernel, then base state, terminations, rewards, resets, commands and observations. With
 ``use_cuda_graph`` the whole step is captured once and replayed (on CPU as well as CUDA).
+
+Each feature owns its buffers and launches (``slr_warp/envs/<feature>.py``, kernels in
+``kernels/<feature>.py``); this class builds them, wires their inputs and fixes the step order.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import torch
@@ -17,60 +18,60 @@ import warp as wp
 import newton
 from mujoco_warp import OverflowType
 from slr_warp.envs import env_state
-from slr_warp.envs.contact_depth import ContactDepthLimit
-from slr_warp.envs.command_curriculum import CommandCurriculum
+from slr_warp.envs.commands import CommandGenerator
 from slr_warp.envs.config import EnvConfig, validate
+from slr_warp.envs.contact_depth import ContactDepthLimit
+from slr_warp.envs.contacts import ContactFlags
 from slr_warp.envs.device import resolve_device, share_stream_with_torch
 from slr_warp.envs.foot_contact import FootSurfaceContact
+from slr_warp.envs.kinematics import Kinematics
+from slr_warp.envs.observations import OBS_DIM, Observations
+from slr_warp.envs.pd_control import JOINT_COUNT, PDController
+from slr_warp.envs.privileged import PrivilegedObservations
 from slr_warp.envs.randomization import DomainRandomizer
+from slr_warp.envs.resets import Episodes
 from slr_warp.envs.rewards import RewardComputer
-from slr_warp.envs.scene import build_scene, geom_classes, geom_foot_ids
-from slr_warp.envs.terrain import HeightGrid, HeightScan
-from slr_warp.kernels import commands as cmd_k
-from slr_warp.kernels import contacts as contact_k
-from slr_warp.kernels import kinematics as kin_k
+from slr_warp.envs.scene import build_scene, geom_foot_ids
+from slr_warp.envs.terrain import HeightGrid
 from slr_warp.kernels import observations as obs_k
-from slr_warp.kernels import pd_control as pd_k
-from slr_warp.kernels import privileged as priv_k
-from slr_warp.kernels import resets as reset_k
-from slr_warp.kernels.resets import END_REASONS
-from slr_warp.robots import go2
 
-OBS_DIM = obs_k.OBS_DIM
-ACTION_DIM = go2.NUM_JOINTS
+ACTION_DIM = JOINT_COUNT
 
 
-def observation_scales(cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Per-dimension scale and noise amplitude (45 each) of o_t for ``cfg.observations``."""
-    o = cfg.observations
-    scales = np.concatenate([
-        np.full(3, o.ang_vel_scale),
-        np.ones(3),
-        [o.lin_vel_cmd_scale, o.lin_vel_cmd_scale, o.yaw_cmd_scale],
-        np.full(12, o.joint_pos_scale),
-        np.full(12, o.joint_vel_scale),
-        np.ones(12),
-    ]).astype(np.float32)
-    noise = np.concatenate([
-        np.full(3, o.noise_ang_vel),
-        np.full(3, o.noise_gravity),
-        np.zeros(3),
-        np.full(12, o.noise_joint_pos),
-        np.full(12, o.noise_joint_vel),
-        np.zeros(12),
-    ]).astype(np.float32)
-    return scales, noise
-
-
-def joint_action_scales(cfg: EnvConfig) -> np.ndarray:
-    """(12,) rad per unit action, tree order: ``action_scale``, times ``hip_action_scale`` on the
-    hip (abduction) joints."""
-    hip = np.array([name.endswith("_hip_joint") for name in go2.JOINT_NAMES])
-    return np.where(hip, cfg.action_scale * cfg.hip_action_scale, cfg.action_scale).astype(np.float32)
+def _view(feature: str, name: str, doc: str) -> property:
+    """A read-only env attribute for ``feature.name`` (the arrays and views other code reads)."""
+    return property(lambda self: getattr(getattr(self, feature), name), doc=doc)
 
 
 class Go2Env:
     """N Go2 worlds in one Newton model; see the module docstring for the step."""
+
+    num_obs = OBS_DIM
+    num_actions = ACTION_DIM
+
+    # torch views (shared memory, overwritten by the next step) and the arrays read from outside
+    obs_t = _view("observations", "obs_t", "(N, 45) o_t")
+    history_t = _view("observations", "history_t", "(N, H, 45) the last H observations, oldest first")
+    actions_t = _view("pd_control", "actions_t", "(N, 12) a_t")
+    commands = _view("command_generator", "commands", "(N,) wp.vec3 commands (vx, vy [m/s], yaw rate [rad/s])")
+    commands_t = _view("command_generator", "commands_t", "(N, 3) commands")
+    reward_t = _view("reward_computer", "reward_t", "(N,) reward of the last step")
+    reward_terms_t = _view("reward_computer", "term_values_t", "(N, K) reward terms of the last step")
+    episode_reward_means_t = _view("reward_computer", "episode_term_means_t",
+                                   "(K,) mean episode sum per term of the worlds reset at the last step [1/s]")
+    episode_reset_count_t = _view("reward_computer", "reset_count_t", "(1,) worlds reset at the last step")
+    done_t = _view("episodes", "done_t", "(N,) int32, 1 where the episode ended at the last step")
+    episode_step_t = _view("episodes", "episode_step_t", "(N,) int32 policy steps since each world's reset")
+    diverged_count_t = _view("episodes", "diverged_count_t", "(1,) worlds reset for diverging so far")
+    base_pos = _view("kinematics", "base_pos", "(N,) wp.vec3 base positions [m]")
+    base_pos_t = _view("kinematics", "base_pos_t", "(N, 3) base positions [m]")
+    end_base_pos_t = _view("kinematics", "end_base_pos_t", "(N, 3) base positions at the end of the last step, "
+                                                           "before resets [m]")
+    base_lin_vel_t = _view("kinematics", "base_lin_vel_t", "(N, 3) base linear velocity, base frame [m/s]")
+    base_ang_vel_t = _view("kinematics", "base_ang_vel_t", "(N, 3) base angular velocity, base frame [rad/s]")
+    projected_gravity = _view("kinematics", "projected_gravity", "(N,) wp.vec3 gravity direction, base frame")
+    privileged_t = _view("privileged_observations", "privileged_t", "(N, 10) e_t")
+    height_scan_t = _view("privileged_observations", "height_scan_t", "(N, points) height scan, or None")
 
     def __init__(self, cfg: EnvConfig, device: str = "cpu", terrain=None):
         validate(cfg)
@@ -79,8 +80,6 @@ class Go2Env:
         wp.init()
         share_stream_with_torch(self.device, cfg.cuda_stream)
         self.num_envs = cfg.num_envs
-        self.num_obs = OBS_DIM
-        self.num_actions = ACTION_DIM
         self.history_length = cfg.observations.history_length
         self.max_episode_steps = cfg.max_episode_steps
         self.terrain = terrain
@@ -119,235 +118,60 @@ class Go2Env:
                     body_stride=self.layout.body_stride, base_body=self.layout.base_body,
                 )
             self.randomizer = DomainRandomizer(cfg, self.model, self.solver, self.layout, self.device)
-            self._allocate()
-            self.geom_class = geom_classes(self.solver, self.layout, self.device)
+            self._build_features()
             self.randomizer.randomize_model()
             self.graph = None
             self._warm_up()
             if cfg.use_cuda_graph:
                 self._capture()
 
-    # ------------------------------------------------------------------ buffers
-    def _allocate(self) -> None:
-        n, d = self.num_envs, self.device
-        cfg = self.cfg
-        zeros = lambda shape, dtype=float: wp.zeros(shape, dtype=dtype, device=d)  # noqa: E731
-        self.default_joint_pos = wp.array(go2.DEFAULT_JOINT_POS, dtype=float, device=d)
-        self.joint_action_scale = wp.array(joint_action_scales(cfg), dtype=float, device=d)
-        self.effort_limit = wp.array(go2.EFFORT_LIMIT, dtype=float, device=d)
-        self.kp = wp.full((n, ACTION_DIM), cfg.kp, dtype=float, device=d)
-        self.kd = wp.full((n, ACTION_DIM), cfg.kd, dtype=float, device=d)
-        self.motor_strength = wp.full((n, ACTION_DIM), 1.0, dtype=float, device=d)
-        scales, noise = observation_scales(cfg)
-        self.obs_scales = wp.array(scales, dtype=float, device=d)
-        self.obs_noise = wp.array(noise, dtype=float, device=d)
-
-        self.actions = zeros((n, ACTION_DIM))
-        self.actions_prev = zeros((n, ACTION_DIM))
-        self.actions_prev2 = zeros((n, ACTION_DIM))
-        self.joint_targets = zeros((n, ACTION_DIM))
-        self.joint_targets_prev = zeros((n, ACTION_DIM))
-        self.joint_torques = zeros((n, ACTION_DIM))
-
-        self.base_pos = zeros(n, wp.vec3)
-        self.end_base_pos = zeros(n, wp.vec3)  # base position at the end of the step, before resets
-        self.base_quat = zeros(n, wp.quat)
-        self.base_lin_vel_b = zeros(n, wp.vec3)
-        self.base_ang_vel_b = zeros(n, wp.vec3)
-        self.projected_gravity = zeros(n, wp.vec3)
-        self.commands = zeros(n, wp.vec3)
-        self.heading_target = zeros(n)
-        if self.terrain is None:
-            self.spawn_origin = zeros(n, wp.vec3)
-        else:
-            self.spawn_origin = self.terrain.env_origins
-
-        self.joint_pos = zeros((n, ACTION_DIM))
-        self.joint_vel = zeros((n, ACTION_DIM))
-        self.joint_vel_prev = zeros((n, ACTION_DIM))
-        self.foot_bodies = wp.array(self.layout.foot_bodies, dtype=int, device=d)
-        self.foot_pos_w = zeros((n, 4), wp.vec3)
-        self.foot_pos_b = zeros((n, 4), wp.vec3)
-        self.foot_vel_b = zeros((n, 4), wp.vec3)
-        self.base_height = zeros(n)
-        if self.terrain is None:  # flat ground at z = 0: a 2 x 2 grid of zeros (lookups clamp to it)
-            self.height_grid = HeightGrid(np.zeros((2, 2), np.float32), (-1.0, -1.0), 2.0, device=d)
-        else:
-            self.height_grid = self.terrain.grid
-        self.foot_contact = zeros((n, 4), wp.int32)
-        self.foot_height = zeros((n, 4))
-        self.privileged = zeros((n, priv_k.PRIVILEGED_DIM))
-        self.height_scan = None
-        if cfg.height_scan:
-            self.height_scan = HeightScan(
-                self.height_grid, n, body_offset=self.layout.base_body, body_stride=self.layout.body_stride
-            )
-
-        self.obs = zeros((n, OBS_DIM))
-        self.history = zeros((n, self.history_length, OBS_DIM))
-        reward_inputs = {name: getattr(self, name) for name in (
-            "base_lin_vel_b", "base_ang_vel_b", "projected_gravity", "commands", "base_height", "joint_vel",
-            "joint_vel_prev", "actions", "actions_prev", "actions_prev2", "foot_pos_b", "foot_vel_b")}
-        reward_inputs["joint_torque"] = self.joint_torques
+    def _build_features(self) -> None:
+        n, d, cfg, lay = self.num_envs, self.device, self.cfg, self.layout
+        grid = HeightGrid.flat(device=d) if self.terrain is None else self.terrain.grid
+        self.pd_control = PDController(cfg, lay, self.randomizer, d)
+        self.kinematics = Kinematics(n, self.model, lay, grid, d)
+        self.command_generator = CommandGenerator(cfg, d)
+        self.contacts = ContactFlags(n, self.solver, lay, d)
+        self.privileged_observations = PrivilegedObservations(n, grid, self.randomizer, lay, cfg.height_scan, d)
+        self.episodes = Episodes(cfg, lay, None if self.terrain is None else self.terrain.env_origins, d)
+        self.observations = Observations(cfg, lay, d)
+        kin, pd = self.kinematics, self.pd_control
+        reward_inputs = {name: getattr(kin, name) for name in (
+            "base_lin_vel_b", "base_ang_vel_b", "projected_gravity", "base_height", "joint_vel", "joint_vel_prev",
+            "foot_pos_b", "foot_vel_b")}
+        reward_inputs.update(commands=self.command_generator.commands, actions=pd.actions,
+                             actions_prev=pd.actions_prev, actions_prev2=pd.actions_prev2,
+                             joint_torque=pd.joint_torques)
         self.reward_computer = RewardComputer(cfg.rewards, n, reward_inputs, dt_policy=cfg.policy_dt, device=d)
-        self.reward = self.reward_computer.reward
-        self.command_curriculum = CommandCurriculum(
-            cfg.commands, cfg.max_episode_steps, cfg.episode_length_s, cfg.rewards.tracking_lin_vel, device=d
-        )
+        # policy steps and resets so far: every random draw is keyed by it
+        self.step_counter = wp.zeros(1, dtype=int, device=d)
 
-        self.episode_step = zeros(n, wp.int32)
-        self.trunk_contact = zeros(n, wp.int32)
-        self.terminated = zeros(n, wp.int32)
-        self.time_out = zeros(n, wp.int32)
-        self.diverged = zeros(n, wp.int32)
-        self.end_reason = zeros(n, wp.int32)
-        self.done = zeros(n, wp.int32)
-        self.diverged_count = zeros(1, int)
-        self.world_mask = zeros(n + 1, wp.bool)
-        self.step_counter = zeros(1, int)
-
-        # torch views (shared memory, no copies)
-        t = wp.to_torch
-        self.obs_t = t(self.obs)
-        self.history_t = t(self.history)
-        self.actions_t = t(self.actions)
-        self.reward_t = t(self.reward)
-        self.done_t = t(self.done)
-        self.time_out_t = t(self.time_out)
-        self.terminated_t = t(self.terminated)
-        self.end_reason_t = t(self.end_reason)
-        self.episode_step_t = t(self.episode_step)
-        self.commands_t = t(self.commands)
-        self.commands_2d = wp.from_torch(self.commands_t)
-        self.base_pos_t = t(self.base_pos)
-        self.end_base_pos_t = t(self.end_base_pos)
-        self.base_lin_vel_t = t(self.base_lin_vel_b)
-        self.base_ang_vel_t = t(self.base_ang_vel_b)
-        self.diverged_count_t = t(self.diverged_count)
-        self.privileged_t = t(self.privileged)
-        self.foot_contact_t = t(self.foot_contact)
-        self.height_scan_t = t(self.height_scan.heights) if self.height_scan is not None else None
-        self.reward_terms_t = t(self.reward_computer.term_values)
-        self.episode_reward_means_t = t(self.reward_computer.episode_term_means)
-        self.episode_reset_count_t = t(self.reward_computer.reset_count)
+    @property
+    def features(self) -> tuple:
+        """The parts that own buffers; each names the arrays that carry from step to step
+        (``carried_arrays()``), which with the physics state make the env's saved state."""
+        parts = (self.pd_control, self.kinematics, self.contacts, self.privileged_observations, self.episodes,
+                 self.command_generator, self.observations, self.reward_computer, self.randomizer)
+        return parts if self.terrain is None else (*parts, self.terrain)
 
     # ------------------------------------------------------------------ stepping
     def _physics(self) -> None:
         """Joint targets from the actions, then ``decimation`` PD + solver substeps."""
-        n, lay, cfg = self.num_envs, self.layout, self.cfg
-        wp.launch(
-            pd_k.actions_to_targets_kernel,
-            dim=(n, ACTION_DIM),
-            inputs=[
-                self.actions, self.actions_prev, self.default_joint_pos, self.joint_action_scale,
-                cfg.action_clip, cfg.action_filter,
-            ],
-            outputs=[self.joint_targets],
-        )
-        for substep in range(cfg.decimation):
-            wp.launch(
-                pd_k.pd_torque_kernel,
-                dim=(n, ACTION_DIM),
-                inputs=[
-                    self.state_0.joint_q, self.state_0.joint_qd, self.joint_targets, self.joint_targets_prev,
-                    self.randomizer.delay, substep, self.randomizer.external_force, self.kp, self.kd,
-                    self.motor_strength, self.effort_limit, lay.coord_stride, 7, lay.dof_stride, 6,
-                ],
-                outputs=[self.control.joint_f, self.joint_torques, self.randomizer.external_force_left],
-            )
-            self.solver.step(self.state_0, self.state_1, self.control, None, cfg.sim_dt)
+        pd = self.pd_control
+        pd.compute_targets()
+        for substep in range(self.cfg.decimation):
+            pd.apply_torques(self.state_0, self.control, substep)
+            self.solver.step(self.state_0, self.state_1, self.control, None, self.cfg.sim_dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
-        wp.copy(self.joint_targets_prev, self.joint_targets)
-
-    def _base_state(self) -> None:
-        lay = self.layout
-        wp.launch(
-            obs_k.base_state_kernel,
-            dim=self.num_envs,
-            inputs=[self.state_0.joint_q, self.state_0.joint_qd, lay.coord_stride, lay.dof_stride],
-            outputs=[self.base_pos, self.base_quat, self.base_lin_vel_b, self.base_ang_vel_b, self.projected_gravity],
-        )
-
-    def _contacts(self) -> None:
-        """Trunk and foot contacts of the step just simulated, in one pass over the contacts."""
-        data = self.solver.mjw_data
-        self.trunk_contact.zero_()
-        self.foot_contact.zero_()
-        wp.launch(
-            contact_k.contact_flags_kernel,
-            dim=data.naconmax,
-            inputs=[data.nacon, data.contact.geom, data.contact.worldid, data.contact.dist, self.geom_class],
-            outputs=[self.trunk_contact, self.foot_contact],
-        )
-
-    def _terminations(self) -> None:
-        lay, t = self.layout, self.cfg.termination
-        wp.launch(
-            reset_k.termination_kernel,
-            dim=self.num_envs,
-            inputs=[
-                self.state_0.joint_q, self.state_0.joint_qd, lay.coord_stride, lay.dof_stride,
-                self.projected_gravity, self.trunk_contact, int(t.base_contact), math.cos(t.max_tilt_rad),
-                t.max_joint_speed, t.max_base_speed, self.max_episode_steps,
-            ],
-            outputs=[self.episode_step, self.terminated, self.time_out, self.diverged, self.done, self.end_reason,
-                     self.diverged_count],
-        )
-
-    def _kinematics(self) -> None:
-        """Joint and foot state and base height above the terrain after the physics substeps."""
-        lay = self.layout
-        wp.launch(
-            kin_k.joint_state_kernel,
-            dim=(self.num_envs, ACTION_DIM),
-            inputs=[self.state_0.joint_q, self.state_0.joint_qd, lay.coord_stride, lay.dof_stride],
-            outputs=[self.joint_pos, self.joint_vel],
-        )
-        wp.launch(
-            kin_k.foot_state_kernel,
-            dim=(self.num_envs, 4),
-            inputs=[
-                self.state_0.body_q, self.state_0.body_qd, self.model.body_com, self.foot_bodies,
-                lay.body_stride, lay.base_body, wp.vec3(*go2.FOOT_OFFSET),
-            ],
-            outputs=[self.foot_pos_w, self.foot_pos_b, self.foot_vel_b],
-        )
-        wp.launch(
-            kin_k.base_height_terrain_kernel,
-            dim=self.num_envs,
-            inputs=[*self.height_grid.kernel_args(), self.base_pos],
-            outputs=[self.base_height],
-        )
-
-    def _privileged(self, only_reset: bool = False) -> None:
-        """e_t: friction, restitution, foot heights and contacts (and the height scan if enabled).
-
-        With ``only_reset`` just the worlds flagged in ``done`` are refreshed (after their reset).
-        """
-        wp.launch(
-            priv_k.privileged_kernel,
-            dim=self.num_envs,
-            inputs=[
-                *self.height_grid.kernel_args(), self.foot_pos_w, go2.FOOT_RADIUS, self.foot_contact,
-                self.randomizer.friction, go2.FOOT_FRICTION, self.randomizer.restitution, self.done, int(only_reset),
-            ],
-            outputs=[self.foot_contact, self.foot_height, self.privileged],
-        )
-        if self.height_scan is not None:
-            self.height_scan.update(self.state_0.body_q)
+        pd.hold_targets()
 
     def _rewards(self) -> None:
         """Reward of the step just simulated (before resets), per-term episode sums for logging."""
-        self.reward_computer.compute()
         rc = self.reward_computer
-        wp.launch(
-            reset_k.drop_diverged_rewards_kernel,
-            dim=self.num_envs,
-            inputs=[self.diverged],
-            outputs=[rc.reward, rc.term_values, rc.episode_sums],
-        )
-        rc.reset_episode_sums(self.done, self.cfg.episode_length_s)
-        self.command_curriculum.update(rc.term_totals, rc.reset_count, self.step_counter)
+        rc.compute()
+        self.episodes.drop_diverged_rewards(rc)
+        rc.reset_episode_sums(self.episodes.done, self.cfg.episode_length_s)
+        self.command_generator.update_curriculum(rc.term_totals, rc.reset_count, self.step_counter)
 
     def _reset_done(self, shift_actions: bool, curriculum: bool) -> None:
         """Re-initialise the worlds flagged in ``done`` and clear their solver buffers.
@@ -356,32 +180,13 @@ class Go2Env:
         ``curriculum`` the terrain curriculum moves the finished worlds (not the diverged ones) up or down
         a level first.
         """
-        lay, init = self.layout, self.cfg.init_state
+        ep = self.episodes
         if curriculum and self.terrain is not None:
-            wp.launch(reset_k.curriculum_mask_kernel, dim=self.num_envs, inputs=[self.done, self.diverged],
-                      outputs=[self.world_mask])
-            self.terrain.update_curriculum(self.world_mask[: self.num_envs], self.state_0.body_q, self.commands_2d)
-        wp.launch(
-            reset_k.shift_actions_kernel,
-            dim=(self.num_envs, ACTION_DIM),
-            inputs=[self.actions, self.done, int(shift_actions)],
-            outputs=[self.actions_prev, self.actions_prev2],
-        )
-        wp.launch(
-            reset_k.reset_state_kernel,
-            dim=self.num_envs,
-            inputs=[
-                self.done, self.spawn_origin, self.default_joint_pos, init.spawn_height, init.spawn_height_jitter,
-                init.xy_offset, int(init.randomize_yaw), int(init.random_orientation), wp.vec2(*init.joint_pos_factor), init.base_lin_vel, init.base_ang_vel,
-                lay.coord_stride, lay.dof_stride, self.cfg.seed, self.step_counter,
-            ],
-            outputs=[self.state_0.joint_q, self.state_0.joint_qd, self.episode_step, self.world_mask],
-        )
-        self.randomizer.randomize_actuation(
-            self.done, self.default_joint_pos, self.step_counter, self.kp, self.kd, self.motor_strength,
-            self.joint_targets_prev,
-        )
-        self.solver.reset(self.state_0, world_mask=self.world_mask, flags=0)
+            ep.update_terrain_curriculum(self.terrain, self.state_0.body_q, self.command_generator.commands_2d)
+        self.pd_control.shift_actions(ep.done, shift_actions)
+        ep.reset_state(self.state_0, self.pd_control.default_joint_pos, self.step_counter)
+        self.pd_control.randomize(ep.done, self.step_counter)
+        self.solver.reset(self.state_0, world_mask=ep.world_mask, flags=0)
 
     def _refresh_reset_worlds(self) -> None:
         """Forward kinematics of the worlds just reset, then their joint, foot and privileged state.
@@ -389,13 +194,12 @@ class Go2Env:
         The solver updates bodies only when it steps; without this, a reset world's first
         observation of e_t (and joint velocity history) would describe the previous episode.
         """
-        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0,
-                       mask=self.world_mask[: self.num_envs])
-        self._base_state()
-        self._kinematics()
-        self._privileged(only_reset=True)
-        if self.height_scan is not None:
-            self.height_scan.update(self.state_0.body_q)
+        s, priv = self.state_0, self.privileged_observations
+        newton.eval_fk(self.model, s.joint_q, s.joint_qd, s, mask=self.episodes.world_mask[: self.num_envs])
+        self.kinematics.update(s)
+        priv.update(self.kinematics.foot_pos_w, self.contacts.foot_contact, self.episodes.done, s.body_q,
+                    only_reset=True)
+        priv.update_height_scan(s.body_q)  # a second, idempotent pass, kept so that the step's work is unchanged
 
     def _observe(self, only_reset: bool = False) -> None:
         """Commands, o_t and the history, from the base state that ``_refresh_reset_worlds`` just
@@ -403,41 +207,13 @@ class Go2Env:
 
         With ``only_reset`` the worlds not flagged in ``done`` are left exactly as they were.
         """
-        lay, c, o = self.layout, self.cfg.commands, self.cfg.observations
-        wp.launch(
-            cmd_k.command_kernel,
-            dim=self.num_envs,
-            inputs=[
-                self.base_quat, self.episode_step, self._resample_interval(),
-                self.command_curriculum.ranges, wp.vec2(*c.ang_vel_yaw), wp.vec2(*c.heading),
-                int(c.heading_mode), c.heading_gain, c.yaw_rate_limit, c.min_lin_vel_norm, self.cfg.seed,
-                self.step_counter, self.done, int(only_reset),
-            ],
-            outputs=[self.commands, self.heading_target],
-        )
-        wp.launch(
-            obs_k.observation_kernel,
-            dim=(self.num_envs, OBS_DIM),
-            inputs=[
-                self.base_ang_vel_b, self.projected_gravity, self.commands, self.state_0.joint_q,
-                self.state_0.joint_qd, self.default_joint_pos, self.actions_prev, lay.coord_stride,
-                lay.dof_stride, self.obs_scales, self.obs_noise, int(o.add_noise), o.clip, self.cfg.seed,
-                self.step_counter, self.done, int(only_reset),
-            ],
-            outputs=[self.obs],
-        )
-        wp.launch(
-            obs_k.history_push_kernel,
-            dim=(self.num_envs, OBS_DIM),
-            inputs=[self.obs, self.done, int(only_reset)],
-            outputs=[self.history],
+        kin, done = self.kinematics, self.episodes.done
+        self.command_generator.update(kin.base_quat, self.episodes.episode_step, self.step_counter, done, only_reset)
+        self.observations.observe(
+            kin.base_ang_vel_b, kin.projected_gravity, self.command_generator.commands, self.state_0,
+            self.pd_control.default_joint_pos, self.pd_control.actions_prev, self.step_counter, done, only_reset,
         )
         wp.launch(obs_k.advance_counter_kernel, dim=1, outputs=[self.step_counter])
-
-    def _resample_interval(self) -> int:
-        """Command resampling period in policy steps; 0 (never) when ``resample_time_s <= 0``."""
-        t = self.cfg.commands.resample_time_s
-        return 0 if t <= 0 else max(1, round(t / self.cfg.policy_dt))
 
     def set_commands(self, commands: torch.Tensor, mask: torch.Tensor | None = None) -> None:
         """Set (vx, vy, yaw rate) of the envs in ``mask`` (all when None) now, between steps.
@@ -447,31 +223,23 @@ class Go2Env:
         ``commands.resample_time_s <= 0`` and heading mode off, commands stay as set (also across
         resets): the way to script evaluations.
         """
-        n = self.num_envs
-        cmd = torch.as_tensor(commands, dtype=torch.float32, device=self.obs_t.device).reshape(n, 3).contiguous()
-        m = torch.ones(n, dtype=torch.int32, device=cmd.device) if mask is None else \
-            torch.as_tensor(mask, device=cmd.device).to(torch.int32).reshape(n).contiguous()
-        o = self.cfg.observations
         with wp.ScopedDevice(self.device):
-            wp.launch(
-                cmd_k.set_commands_kernel,
-                dim=n,
-                inputs=[wp.from_torch(cmd), wp.from_torch(m), self.episode_step, o.lin_vel_cmd_scale, o.yaw_cmd_scale],
-                outputs=[self.commands, self.obs, self.history],
-            )
+            self.command_generator.set(commands, mask, self.episodes.episode_step, self.observations.obs,
+                                       self.observations.history)
 
     def _step_graph_body(self) -> None:
-        wp.copy(self.joint_vel_prev, self.joint_vel)
+        kin = self.kinematics
+        kin.keep_joint_vel()
         self._physics()
-        self._base_state()
-        self._kinematics()
-        wp.copy(self.end_base_pos, self.base_pos)
-        self._contacts()
-        self._privileged()
-        self._terminations()
+        kin.update(self.state_0)
+        kin.keep_end_base_pos()
+        self.contacts.update()
+        self.privileged_observations.update(kin.foot_pos_w, self.contacts.foot_contact, self.episodes.done,
+                                            self.state_0.body_q)
+        self.episodes.terminate(self.state_0, kin.projected_gravity, self.contacts.trunk_contact)
         self._rewards()
         self._reset_done(shift_actions=True, curriculum=True)
-        self.randomizer.perturb(self.episode_step, self.state_0.joint_qd, self.step_counter)
+        self.randomizer.perturb(self.episodes.episode_step, self.state_0.joint_qd, self.step_counter)
         self._refresh_reset_worlds()
         self._observe()
 
@@ -483,14 +251,10 @@ class Go2Env:
         """
         self.reset()
         self._step_graph_body()
-        for array in (
-            self.actions, self.actions_prev, self.actions_prev2, self.joint_vel, self.joint_vel_prev,
-            self.commands, self.heading_target, self.episode_step, self.step_counter, self.diverged_count,
-            self.reward_computer.episode_sums, self.joint_targets_prev, self.randomizer.external_force,
-            self.randomizer.external_force_left,
-        ):
-            array.zero_()
-        self.command_curriculum.restart()
+        for part in (self.pd_control, self.kinematics, self.command_generator, self.episodes, self.reward_computer,
+                     self.randomizer):
+            part.restart()
+        self.step_counter.zero_()
         self.solver.reset(self.state_0, flags=0)
         self.reset()
 
@@ -523,7 +287,8 @@ class Go2Env:
 
     @property
     def info(self) -> dict:
-        return {"time_out": self.time_out_t, "terminated": self.terminated_t, "history": self.history_t}
+        ep = self.episodes
+        return {"time_out": ep.time_out_t, "terminated": ep.terminated_t, "history": self.history_t}
 
     def reset(self, mask: torch.Tensor | np.ndarray | None = None):
         """Reset the worlds in ``mask`` (bool, num_envs; all when None) and observe.
@@ -532,17 +297,11 @@ class Go2Env:
         Returns (obs, history) views.
         """
         with wp.ScopedDevice(self.device):
-            if mask is None:
-                self.done.fill_(1)
-            else:
-                m = torch.as_tensor(mask, device=self.done_t.device).to(torch.int32)
-                if m.shape != self.done_t.shape:
-                    raise ValueError(f"mask must have shape {tuple(self.done_t.shape)}, got {tuple(m.shape)}")
-                self.done_t.copy_(m)
+            self.episodes.mark(mask)
             self._reset_done(shift_actions=False, curriculum=False)
             self._refresh_reset_worlds()
             self._observe(only_reset=True)
-            self.done.zero_()
+            self.episodes.done.zero_()
         return self.obs_t, self.history_t
 
     def spread_episode_steps(self) -> None:
@@ -554,8 +313,7 @@ class Go2Env:
         between steps. Seeded by the env's seed.
         """
         with wp.ScopedDevice(self.device):
-            wp.launch(reset_k.spread_episode_steps_kernel, dim=self.num_envs,
-                      inputs=[self.cfg.seed, self.max_episode_steps], outputs=[self.episode_step])
+            self.episodes.spread_episode_steps()
 
     def state_dict(self) -> dict[str, torch.Tensor]:
         """Copies of the env's full state, so that a resumed run continues the same trajectories."""
@@ -573,7 +331,7 @@ class Go2Env:
     def max_command_x(self) -> float | None:
         """Upper bound of the forward command range [m/s] (host sync), or None without the command
         curriculum."""
-        return self.command_curriculum.max_lin_vel_x()
+        return self.command_generator.curriculum.max_lin_vel_x()
 
     def mean_terrain_level(self) -> float | None:
         """Mean curriculum level over envs (host sync), or None on terrain without levels."""
@@ -603,7 +361,7 @@ class Go2Env:
         ``termination.max_tilt_rad``), else ``time_out``, as the termination kernel decided them.
         Views on the device, no host sync.
         """
-        return {name: self.end_reason_t == code for code, name in enumerate(END_REASONS, start=1)}
+        return self.episodes.end_reasons()
 
     def clamped_contacts(self) -> int:
         """Contacts whose depth was clamped (``SolverConfig.contact_depth_limit``) so far (host sync)."""
@@ -611,4 +369,4 @@ class Go2Env:
 
     def diverged_worlds(self) -> int:
         """Number of world resets caused by non-finite or exploding state so far (host sync)."""
-        return int(self.diverged_count.numpy()[0])
+        return self.episodes.diverged_worlds()

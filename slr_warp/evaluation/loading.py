@@ -22,7 +22,7 @@ import torch
 from torch import Tensor, nn
 
 from slr_warp.envs.config import EnvConfig, go2_env, validate
-from slr_warp.envs.go2_env import joint_action_scales
+from slr_warp.envs.pd_control import joint_action_scales
 from slr_warp.runners import checkpoint as ckpt
 from slr_warp.runners.config import TrainConfig, from_dict
 
