@@ -2,12 +2,14 @@
 
 import dataclasses
 import math
+import types
 
 import numpy as np
 import pytest
 import torch
 import warp as wp
 
+from slr_warp.envs import env_state
 from slr_warp.envs.config import go2_env, go2_eval_env
 from slr_warp.envs.device import DeviceError, resolve_device
 from slr_warp.envs.go2_env import Go2Env
@@ -53,6 +55,32 @@ def test_torch_views_share_memory_with_warp(env):
     # writing through torch is seen by Warp
     env.actions_t.fill_(0.5)
     assert np.all(env.pd_control.actions.numpy() == 0.5)
+
+
+# the names a checkpoint stores the env state under (no terrain, no height scan): renaming one
+# would stop older runs from resuming
+SAVED_STATE = """joint_q joint_qd qacc_warmstart body_q body_qd step_counter actions actions_prev actions_prev2
+    kp kd motor_strength joint_targets_prev joint_vel base_pos base_quat base_lin_vel_b base_ang_vel_b
+    projected_gravity base_height end_base_pos joint_pos foot_pos_w foot_pos_b foot_vel_b foot_contact
+    foot_height privileged episode_step diverged_count spawn_origin commands heading_target command_ranges
+    command_curriculum_tally obs history episode_sums delay external_force external_force_left friction
+    restitution payload com_offset body_mass body_inv_mass body_com body_inertia body_inv_inertia
+    shape_material_mu geom_solref""".split()
+
+
+def test_the_saved_state_keeps_the_names_older_checkpoints_hold(env):
+    assert sorted(env.state_dict()) == sorted(SAVED_STATE)
+
+
+def test_two_parts_of_the_env_may_not_save_arrays_under_one_name(env):
+    class Twin:
+        def carried_arrays(self):
+            return {"kp": env.pd_control.kd}
+
+    twin = types.SimpleNamespace(state_0=env.state_0, solver=env.solver, step_counter=env.step_counter,
+                                 features=(*env.features, Twin()))
+    with pytest.raises(ValueError, match="'kp'"):
+        env_state.carried_arrays(twin)
 
 
 def test_history_holds_the_last_observations_in_order(env):

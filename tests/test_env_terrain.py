@@ -10,6 +10,7 @@ import warp as wp
 from slr_warp.envs.factory import TerrainSpecError, make_env
 from slr_warp.runners.config import train_config
 from slr_warp.terrains.cli import main as terrain_main
+from test_env import SAVED_STATE
 
 
 def terrain_env(spec, num_envs=8, episode_length_s=1.0):
@@ -46,6 +47,15 @@ def test_rough_grid_runs_without_nans_and_the_curriculum_moves_levels():
     assert env.mean_terrain_level() == pytest.approx(levels_seen[-1].mean(), abs=1e-5)
     # the base height above the terrain is measured against the heightfield, not z = 0
     assert np.all(np.abs(env.kinematics.base_height.numpy()) < 0.6)
+
+
+def test_the_saved_state_of_a_terrain_env_adds_the_curriculum_and_the_height_scan():
+    cfg = train_config("slr", num_envs=2, seed=2, terrain="rough")
+    cfg.env = dataclasses.replace(cfg.env, height_scan=True)
+    env = make_env(cfg, "cpu")
+    plain = set(SAVED_STATE)
+    assert set(env.state_dict()) - plain == {"terrain_levels", "terrain_rng", "terrain_mean_level", "height_scan"}
+    assert plain <= set(env.state_dict())
 
 
 def test_env_runs_on_a_usd_scene_from_the_terrain_cli(tmp_path):
