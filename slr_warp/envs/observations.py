@@ -12,27 +12,24 @@ from slr_warp.envs.scene import RobotLayout
 from slr_warp.kernels import observations as obs_k
 
 OBS_DIM = obs_k.OBS_DIM
+OBS_SLICES = obs_k.OBS_SLICES
 
 
 def observation_scales(cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Per-dimension scale and noise amplitude (45 each) of o_t for ``cfg.observations``."""
+    """Per-dimension scale and noise amplitude (45 each) of o_t for ``cfg.observations``, laid
+    out by ``OBS_SLICES``; the yaw-rate command has its own scale."""
     o = cfg.observations
-    scales = np.concatenate([
-        np.full(3, o.ang_vel_scale),
-        np.ones(3),
-        [o.lin_vel_cmd_scale, o.lin_vel_cmd_scale, o.yaw_cmd_scale],
-        np.full(12, o.joint_pos_scale),
-        np.full(12, o.joint_vel_scale),
-        np.ones(12),
-    ]).astype(np.float32)
-    noise = np.concatenate([
-        np.full(3, o.noise_ang_vel),
-        np.full(3, o.noise_gravity),
-        np.zeros(3),
-        np.full(12, o.noise_joint_pos),
-        np.full(12, o.noise_joint_vel),
-        np.zeros(12),
-    ]).astype(np.float32)
+    per_term = {  # term -> (scale, noise amplitude in scaled units)
+        "base_ang_vel": (o.ang_vel_scale, o.noise_ang_vel),
+        "projected_gravity": (1.0, o.noise_gravity),
+        "commands": ([o.lin_vel_cmd_scale, o.lin_vel_cmd_scale, o.yaw_cmd_scale], 0.0),
+        "joint_pos": (o.joint_pos_scale, o.noise_joint_pos),
+        "joint_vel": (o.joint_vel_scale, o.noise_joint_vel),
+        "last_actions": (1.0, 0.0),
+    }
+    scales, noise = np.zeros(OBS_DIM, np.float32), np.zeros(OBS_DIM, np.float32)
+    for name, part in OBS_SLICES.items():
+        scales[part], noise[part] = per_term[name]
     return scales, noise
 
 

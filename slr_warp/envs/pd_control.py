@@ -9,6 +9,7 @@ import warp as wp
 from slr_warp.envs.config import EnvConfig
 from slr_warp.envs.randomization import DomainRandomizer
 from slr_warp.envs.scene import RobotLayout
+from slr_warp.kernels import kinematics as kin_k
 from slr_warp.kernels import pd_control as pd_k
 from slr_warp.kernels import resets as reset_k
 from slr_warp.robots import go2
@@ -83,7 +84,8 @@ class PDController:
             inputs=[
                 state.joint_q, state.joint_qd, self.joint_targets, self.joint_targets_prev,
                 r.delay, substep, r.external_force, self.kp, self.kd,
-                self.motor_strength, self.effort_limit, lay.coord_stride, 7, lay.dof_stride, 6,
+                self.motor_strength, self.effort_limit, lay.coord_stride, kin_k.FREE_JOINT_COORDS, lay.dof_stride,
+                kin_k.FREE_JOINT_DOFS,
             ],
             outputs=[control.joint_f, self.joint_torques, r.external_force_left],
             device=self.device,
