@@ -238,12 +238,14 @@ def test_estimators_have_their_own_optimizer_group():
     assert len(ppo.optimizer.param_groups) == 1
 
 
-def test_save_load_round_trip_with_groups(tmp_path):
+def test_state_round_trip_through_a_file_with_groups(tmp_path):
+    from slr_warp.runners.checkpoint import write_atomic
+
     ppo, _, _ = trained("slr_explicit")
-    ppo.save(tmp_path / "m.pt")
+    write_atomic(tmp_path / "m.pt", ppo.state_dict())
     torch.manual_seed(5)
     fresh, _ = build_algorithm_and_spec(small_cfg("slr_explicit"), O, A, H)
-    fresh.load(tmp_path / "m.pt")
+    fresh.load_state_dict(torch.load(tmp_path / "m.pt", weights_only=True))
     for (name, a), b in zip(ppo.policy.state_dict().items(), fresh.policy.state_dict().values(), strict=True):
         assert torch.equal(a, b), name
     assert [g["lr"] for g in fresh.optimizer.param_groups] == [g["lr"] for g in ppo.optimizer.param_groups]

@@ -109,8 +109,8 @@ class PPO:
         self._lr = torch.tensor(self.cfg.learning_rate, dtype=torch.float32, device=params[0].device if params else None)
         # Set by a data-parallel runner: averages gradients and the KL over processes.
         self.distributed = None
-        # On CUDA one fused kernel updates every parameter instead of several per tensor: a
-        # minibatch step (~2,000 ATen calls) took ~11 ms on an H200 at 4096 envs, likely launch-bound.
+        # On CUDA one fused kernel updates every parameter instead of several per tensor (the
+        # minibatch step is launch-bound at these network sizes; BENCHMARKS.md).
         on_cuda = all(p.is_cuda for p in params)
         self.optimizer = torch.optim.Adam(
             self._parameter_groups(), lr=self.cfg.learning_rate, eps=self.cfg.adam_eps, fused=True if on_cuda else None
