@@ -160,7 +160,26 @@ class ActorCritic(_GaussianActorCritic):
         return obs, obs
 
 
-class SLRActorCritic(_GaussianActorCritic):
+class SLRLatent:
+    """SLR's latent maths on the modules ``encoder`` (phi, H*O -> Z) and ``transition`` (mu,
+    Z + A -> Z) of the class it is mixed into: the SLR policy here and SLR's block of a combined
+    method (:class:`~slr_warp.algorithms.methods.self_learned.SelfLearnedLatent`)."""
+
+    encoder: nn.Module
+    transition: nn.Module
+
+    def encode(self, history: Tensor) -> Tensor:
+        """z = phi(o^H): history (B, H, O) or already flat (B, H*O) -> (B, Z)."""
+        if history is None:
+            raise ValueError("SLR needs the observation history")
+        return self.encoder(history.reshape(history.shape[0], -1))
+
+    def predict_next_latent(self, latent: Tensor, actions: Tensor) -> Tensor:
+        """z~_{t+1} = mu([z_t, a_t]): latent (B, Z), actions (B, A) -> (B, Z)."""
+        return self.transition(torch.cat((latent, actions), dim=-1))
+
+
+class SLRActorCritic(SLRLatent, _GaussianActorCritic):
     """SLR networks: encoder phi, actor pi, critic V and transition model mu.
 
     * z_t = phi(o^H_t): history (B, H, O) flattened to (B, H*O) -> (B, Z), no output activation;
@@ -186,16 +205,6 @@ class SLRActorCritic(_GaussianActorCritic):
         self.actor = mlp(obs_dim + z, network.actor_hidden_dims, action_dim, act)
         self.critic = mlp(obs_dim + z, network.critic_hidden_dims, 1, act)
         self.transition = mlp(z + action_dim, network.transition_hidden_dims, z, act)
-
-    def encode(self, history: Tensor) -> Tensor:
-        """z = phi(o^H): history (B, H, O) or already flat (B, H*O) -> (B, Z)."""
-        if history is None:
-            raise ValueError("SLRActorCritic needs the observation history")
-        return self.encoder(history.reshape(history.shape[0], -1))
-
-    def predict_next_latent(self, latent: Tensor, actions: Tensor) -> Tensor:
-        """z~_{t+1} = mu([z_t, a_t]): latent (B, Z), actions (B, A) -> (B, Z)."""
-        return self.transition(torch.cat((latent, actions), dim=-1))
 
     def _inputs(
         self, obs: Tensor, history: Tensor | None, privileged: Privileged = None
