@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -85,13 +86,13 @@ def bench(ctx: StepContext, terrain: str, captured: str) -> bool:
     ctx.say(f"{name}: {' '.join(command[1:])}")
     start = time.monotonic()
     attempts = (ctx.state.step(name) or {}).get("attempts", 0) + 1
-    try:
-        with log.open("w") as stream:
-            code = subprocess.run(command, stdout=stream, stderr=subprocess.STDOUT,
-                                  timeout=max(1.0, ctx.budget.left())).returncode
-    except subprocess.TimeoutExpired:
-        code = None
+    with log.open("w") as stream:
+        code = _run_until(command, stream, ctx.stop, deadline=start + max(1.0, ctx.budget.left()))
     seconds = time.monotonic() - start
+    if code == "stopped":  # a stop signal came: the benchmark is cut and waits for the next call
+        ctx.state.record_step(name, "pending", seconds, attempts=attempts - 1, error="stopped by a signal")
+        ctx.say(f"[yellow]{name}: stopped after {seconds:.0f} s (pending)[/yellow]")
+        return True
     ctx.state.record_duration("bench", seconds)
     if code == 0:
         ctx.state.record_step(name, "done", seconds, json=str(out_json.relative_to(ctx.state.run_dir.root)))
@@ -104,6 +105,33 @@ def bench(ctx: StepContext, terrain: str, captured: str) -> bool:
     ctx.state.record_step(name, status, seconds, attempts=attempts, error=why, log_tail=tail)
     ctx.say(f"[yellow]{name}: {why} after {seconds:.0f} s ({status}); log {log}[/yellow]")
     return code is not None
+
+
+def _run_until(command: list[str], stream, stop: StopSignal, deadline: float) -> int | str | None:
+    """Run ``command`` (its output to ``stream``) in a session of its own, so that a terminal's
+    signal reaches only this process; returns its exit status, None past ``deadline``
+    (``time.monotonic()``; the command is killed), or "stopped" when ``stop`` saw a signal (the
+    command gets SIGINT, and is killed if it has not ended 10 s later)."""
+    child = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        while True:
+            try:
+                return child.wait(timeout=0.2)
+            except subprocess.TimeoutExpired:
+                pass
+            if stop.signum is not None:
+                child.send_signal(signal.SIGINT)
+                try:
+                    child.wait(timeout=10.0)
+                except subprocess.TimeoutExpired:
+                    pass
+                return "stopped"
+            if time.monotonic() > deadline:
+                return None
+    finally:
+        if child.poll() is None:  # past the deadline, deaf to SIGINT, or a second signal came
+            child.kill()
+            child.wait()
 
 
 # ---------------------------------------------------------------------- quick evaluation

@@ -6,8 +6,8 @@ import numpy as np
 import warp as wp
 
 from slr_warp.envs.config import CommandConfig
-from slr_warp.kernels.reward_terms import REWARD_TERMS
 from slr_warp.kernels import commands as cmd_k
+from slr_warp.kernels.reward_terms import REWARD_TERMS
 
 TRACKED_TERM = "tracking_lin_vel"
 
