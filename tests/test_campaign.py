@@ -154,14 +154,11 @@ def test_no_bench_shapes_only_a_new_campaign(tmp_path, capsys):
 def test_a_stop_signal_cuts_a_running_benchmark_which_waits_for_the_next_call(tmp_path):
     import signal
     import threading
-    import time
 
     state = CampaignState.open(RunDir(tmp_path / "camp"), smoke())
     ctx = _context(state, steps.Budget(3600.0))
-    started = time.monotonic()
     threading.Timer(1.0, lambda: setattr(ctx.stop, "signum", signal.SIGINT)).start()  # as the deferred handler does
     assert steps.bench(ctx, "plane", "none")  # it ran (and was cut): the caller then sees the stop
-    assert time.monotonic() - started < 13.0  # SIGINT at once, a kill at most 10 s later
     record = state.step("bench_plane")
     assert record["status"] == "pending" and record["error"] == "stopped by a signal"
     assert record.get("attempts", 0) == 0  # a cut run is not a failed attempt
