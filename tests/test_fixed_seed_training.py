@@ -5,15 +5,14 @@ the rollout rewards, every logged loss and the final weights are compared with
 ``data/fixed_seed_training.json``. ``python tests/test_fixed_seed_training.py --record`` writes that
 file anew, which is only right after a change that is meant to alter the numbers.
 
-Exact equality holds where the numbers were recorded with torch's CPU kernels on the same
-instruction set (``torch.backends.cpu.get_cpu_capability()``); elsewhere torch may pick other code
-paths, and the comparison allows a relative 1e-3.
+The comparison is exact, so it runs where torch's CPU kernels take the recording's code paths
+(the same ``torch.backends.cpu.get_cpu_capability()``); on another instruction set the last bits
+differ, contact events can flip within the 24 steps, and the test is skipped.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -48,11 +47,13 @@ def run_three_iterations(log_dir: Path) -> dict:
 
 def test_three_iterations_match_the_recorded_numbers(tmp_path):
     recorded = json.loads(DATA.read_text())
+    if torch.backends.cpu.get_cpu_capability() != recorded["capability"]:
+        pytest.skip(f"recorded with torch's {recorded['capability']} CPU kernels; this machine runs "
+                    f"{torch.backends.cpu.get_cpu_capability()}")
     now = run_three_iterations(tmp_path / "run")
-    exact = now["capability"] == recorded["capability"]
 
     def same(a, b):
-        return a == b if exact else math.isclose(a, b, rel_tol=1e-3, abs_tol=1e-6)
+        return a == b
 
     assert len(now["rewards"]) == len(recorded["rewards"]) == 3
     for it, (a, b) in enumerate(zip(now["rewards"], recorded["rewards"])):
