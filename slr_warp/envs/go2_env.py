@@ -199,7 +199,6 @@ class Go2Env:
         self.kinematics.update(s)
         priv.update(self.kinematics.foot_pos_w, self.contacts.foot_contact, self.episodes.done, s.body_q,
                     only_reset=True)
-        priv.update_height_scan(s.body_q)  # a second, idempotent pass, kept so that the step's work is unchanged
 
     def _observe(self, only_reset: bool = False) -> None:
         """Commands, o_t and the history, from the base state that ``_refresh_reset_worlds`` just

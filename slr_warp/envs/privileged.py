@@ -55,10 +55,6 @@ class PrivilegedObservations:
             outputs=[foot_contact, self.foot_height, self.privileged],
             device=self.device,
         )
-        self.update_height_scan(body_q)
-
-    def update_height_scan(self, body_q: wp.array) -> None:
-        """The height scan around the bases in ``body_q`` (nothing without one)."""
         if self.height_scan is not None:
             self.height_scan.update(body_q)
 
