@@ -29,10 +29,10 @@ OBS_TERMS: tuple[tuple[str, int], ...] = (
 )
 """o_t's terms and their sizes, in layout order (the encoder's input contract)."""
 OBS_SLICES: dict[str, slice] = {}
+OBS_DIM = 0
 for _name, _size in OBS_TERMS:
-    _start = sum(s.stop - s.start for s in OBS_SLICES.values())
-    OBS_SLICES[_name] = slice(_start, _start + _size)
-OBS_DIM = sum(size for _, size in OBS_TERMS)
+    OBS_SLICES[_name] = slice(OBS_DIM, OBS_DIM + _size)
+    OBS_DIM += _size
 
 # first index of each term after the first, for the kernels
 OBS_GRAVITY = wp.constant(OBS_SLICES["projected_gravity"].start)

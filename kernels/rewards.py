@@ -183,8 +183,6 @@ def check_table(terms: tuple[RewardTerm, ...], functions: dict | None = None) ->
         raise TypeError(f"reward term names must be unique, got {names}")
 
 
-check_table(TERMS)
-
 
 # ----------------------------------------------------------------------------- kernels
 
