@@ -7,16 +7,12 @@ import pytest
 from slr_warp.cli.evaluate import main as eval_main
 from slr_warp.cli.train import main as train_main
 from slr_warp.runners import checkpoint as ckpt
-from test_runner import make_runner, small_config
+from test_runner import one_iteration_checkpoint
 
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
-    run = tmp_path_factory.mktemp("run")
-    cfg = small_config("ppo")
-    cfg.terrain = "plane"
-    make_runner(cfg, run).learn(1)
-    return run / "model_1.pt"
+    return one_iteration_checkpoint(tmp_path_factory.mktemp("run"), "ppo")
 
 
 def _flip_inside_a_tensor(source, target):
@@ -59,9 +55,7 @@ def test_temporaries_of_a_killed_save_are_removed_when_training_starts(tmp_path)
     stale.write_bytes(b"partial")
     keep = run / "notes.txt"
     keep.write_text("mine")
-    cfg = small_config("ppo")
-    cfg.terrain = "plane"
-    make_runner(cfg, run).learn(1)
+    one_iteration_checkpoint(run, "ppo")
     assert not stale.exists() and keep.read_text() == "mine"
     assert not list(run.glob("*.tmp"))
 

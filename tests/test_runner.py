@@ -26,6 +26,14 @@ def make_runner(cfg, log_dir):
     return OnPolicyRunner(make_env(cfg, "cpu"), cfg, log_dir)
 
 
+def one_iteration_checkpoint(log_dir, algo):
+    """``model_1.pt`` of a 1-iteration ``small_config(algo)`` run on a plane, written into ``log_dir``."""
+    cfg = small_config(algo)
+    cfg.terrain = "plane"
+    make_runner(cfg, log_dir).learn(1)
+    return log_dir / "model_1.pt"
+
+
 def test_config_round_trips_through_json():
     cfg = small_config()
     again = from_dict(json.loads(json.dumps(to_dict(cfg))))

@@ -4,16 +4,12 @@ import numpy as np
 import pytest
 
 from slr_warp.cli.evaluate import main as eval_main
-from test_runner import make_runner, small_config
+from test_runner import one_iteration_checkpoint
 
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
-    run = tmp_path_factory.mktemp("run")
-    cfg = small_config("slr")
-    cfg.terrain = "plane"
-    make_runner(cfg, run).learn(1)
-    return run / "model_1.pt"
+    return one_iteration_checkpoint(tmp_path_factory.mktemp("run"), "slr")
 
 
 def test_video_of_two_robots_side_by_side(checkpoint, tmp_path, capsys):
