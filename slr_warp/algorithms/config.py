@@ -244,6 +244,13 @@ def released_network() -> NetworkConfig:
     return NetworkConfig(encoder_hidden_dims=(256, 128, 64), transition_hidden_dims=(32,))
 
 
+ARCHITECTURES = {"paper": paper_network, "released": released_network}
+"""Network-size presets accepted by ``--arch``: the paper's table A3, or the released code's
+(encoder [256, 128, 64], transition model with one hidden layer of 32)."""
+ARCHITECTURE_FIELDS = ("actor_hidden_dims", "critic_hidden_dims", "encoder_hidden_dims", "transition_hidden_dims")
+"""The NetworkConfig fields an architecture preset sets."""
+
+
 def paper_ppo() -> PPOConfig:
     """PPO hyper-parameters of the paper (table A4)."""
     return PPOConfig()

@@ -2,7 +2,8 @@
 
 Subcommands: ``velocity`` (LVTE/AVTE, paper Table 1), ``terrain`` (stairs, steps, slopes, curb,
 rough ground), ``latent`` (t-SNE of z on the analysis course), ``curves`` (training curves from
-TensorBoard logs), ``export`` (TorchScript + ONNX + JSON), ``play`` (USD recording) and
+TensorBoard logs), ``export`` (TorchScript + ONNX + JSON), ``import`` (a policy trained in
+legged_gym-style code, as a training checkpoint), ``play`` (USD recording), ``video`` (MP4/GIF) and
 ``sim2sim`` (the ONNX policy in plain MuJoCo). Bad input exits with status 2 and a message.
 """
 
@@ -76,6 +77,19 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out-dir", default=None, help="default: <checkpoint folder>/exported")
     e.add_argument("--name", default="policy")
     e.add_argument("--raw-actions", action="store_true", help="output raw actions instead of joint targets")
+
+    im = sub.add_parser("import", help="a policy trained in legged_gym-style code (TorchScript actor + encoder) "
+                                       "as a training checkpoint of this project", allow_abbrev=False)
+    im.add_argument("format", choices=["legged-gym"], help="the trainer's export format")
+    im.add_argument("policy", help="the actor, (latent + 45) -> 12 values, e.g. the SLR release's policy.jit")
+    im.add_argument("encoder", help="the history encoder, (10 x 45) -> latent, e.g. encoder.jit")
+    im.add_argument("--out", required=True, help="checkpoint to write (.pt)")
+    im.add_argument("--convention", default="slr-go2",
+                    help="how the files read their inputs (joint order, layout, scales, control; default: slr-go2, "
+                         "the SLR authors' Go2 release)")
+    im.add_argument("--action-std", type=float, default=0.3,
+                    help="exploration std for training on from the checkpoint (not in the files; default 0.3)")
+    im.add_argument("--seed", type=int, default=1, help="seeds the fresh critic and transition model")
 
     pl = sub.add_parser("play", help="roll out with scripted commands and record a USD file", allow_abbrev=False)
     pl.add_argument("policy", help="checkpoint or exported TorchScript policy (.pt)")
@@ -190,6 +204,20 @@ def _export(args: argparse.Namespace) -> None:
     _print_report(export_policy(policy, cfg.env, out_dir, args.name, raw_actions=args.raw_actions))
 
 
+def _import(args: argparse.Namespace) -> None:
+    from slr_warp.legged_gym import CONVENTIONS, import_legged_gym
+    from slr_warp.runners import checkpoint as ckpt
+
+    payload = import_legged_gym(args.policy, args.encoder, CONVENTIONS[args.convention],
+                                action_std=args.action_std, seed=args.seed)
+    out = Path(args.out)
+    ckpt.write_atomic(out, payload)
+    flags = json.loads(payload["imported"])["train_flags"]
+    print(f"imported {args.policy} + {args.encoder} (convention {args.convention}) as an SLR checkpoint; "
+          f"fine-tune with: python train_slr.py --resume {out} {flags}")
+    _print_report({"checkpoint": out})
+
+
 def _play(args: argparse.Namespace) -> None:
     from slr_warp.evaluation.play import DEFAULT_SCRIPT, parse_segment, record_usd
 
@@ -256,7 +284,7 @@ def _sim2sim_command(text: str) -> tuple[float, float, float]:
 
 
 COMMANDS = {"velocity": _velocity, "terrain": _terrain, "latent": _latent, "curves": _curves,
-            "export": _export, "play": _play, "video": _video, "sim2sim": _sim2sim}
+            "export": _export, "import": _import, "play": _play, "video": _video, "sim2sim": _sim2sim}
 
 
 def _input_errors() -> tuple[type[BaseException], ...]:
@@ -272,7 +300,7 @@ NUMBER_RULES = {
     "num_envs": ">=1", "commands_per_env": ">=1", "hold": ">0", "settle": ">=0", "ranges": ">0", "trials": ">=1",
     "speed": ">0", "time_limit": ">0", "spawn_offset": ">=0", "horizontal_scale": ">0", "max_points": ">=1",
     "perplexity": ">0", "smooth": ">=1", "spacing": ">0", "duration": ">0", "robots": ">=1", "width": ">=16",
-    "height": ">=16", "fps": ">=1",
+    "height": ">=16", "fps": ">=1", "action_std": ">0",
 }
 
 
@@ -362,10 +390,24 @@ def _sim2sim_problems(args: argparse.Namespace) -> list[str]:
     return problems
 
 
+def _import_problems(args: argparse.Namespace) -> list[str]:
+    from slr_warp.cli.checks import input_problems
+    from slr_warp.legged_gym import CONVENTIONS
+
+    problems = input_problems({"policy file": args.policy, "encoder file": args.encoder}, want="torch file")
+    if args.convention not in CONVENTIONS:
+        problems.append(f"--convention {args.convention!r}: choose one of {', '.join(CONVENTIONS)}")
+    if Path(args.out).suffix != ".pt":
+        problems.append(f"--out {args.out!r}: the checkpoint is a torch file, give a path ending in .pt")
+    elif Path(args.out).exists():
+        problems.append(f"--out {args.out!r} exists: import into a new file")
+    return problems
+
+
 # subcommand -> the checks of its inputs and option values
 INPUT_CHECKS = {"velocity": _velocity_problems, "terrain": _terrain_problems, "latent": _checkpoint_problems,
                 "export": _checkpoint_problems, "curves": _curves_problems, "play": _play_problems,
-                "video": _video_problems, "sim2sim": _sim2sim_problems}
+                "video": _video_problems, "sim2sim": _sim2sim_problems, "import": _import_problems}
 
 
 def _input_problems(args: argparse.Namespace) -> list[str]:

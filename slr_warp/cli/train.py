@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from slr_warp.algorithms.config import ARCHITECTURE_FIELDS, ARCHITECTURES
 from slr_warp.cli.checks import number_problems, start_device, unwritable
 from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, SPAWNS, TERMINATIONS, validate
 from slr_warp.runners.config import ALGORITHMS, TrainConfig, train_config
@@ -36,6 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spawn", default="paper", choices=sorted(SPAWNS),
                    help="initial base pose at reset: paper (default: upright, uniform yaw) or released (the released "
                    "code's: any orientation, 0-0.2 m higher; needs --termination released)")
+    p.add_argument("--arch", default=None, choices=sorted(ARCHITECTURES),
+                   help="network sizes: paper (table A3) or released (the released code's encoder [256, 128, 64] "
+                   "and transition model [32]); default: the method's own (slr: paper, slr-released: released)")
     p.add_argument("--kp", type=float, default=None, help="joint PD stiffness in N m/rad (overrides --control)")
     p.add_argument("--kd", type=float, default=None, help="joint PD damping in N m s/rad (overrides --control)")
     p.add_argument("--non-colliding", nargs="+", default=[], metavar="GEOM",
@@ -45,7 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="change config fields by their config.json keys, after the presets above, e.g. "
                    "--set env.randomization.restitution=false env.randomization.friction_range=0.2,1.25")
     p.add_argument("--log-dir", default=None, help="run directory (default: runs/<algo>_<time>)")
-    p.add_argument("--resume", default=None, help="checkpoint (model_N.pt) to continue from")
+    p.add_argument("--resume", default=None, help="checkpoint (model_N.pt) to continue from, or an imported policy "
+                   "(slr-eval import) to start a new run from")
     p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints (default 100)")
     p.add_argument("--capture-policy", action="store_true",
                    help="CUDA: replay the rollout's policy inference as a CUDA graph (experimental)")
@@ -61,7 +66,7 @@ class ConfigError(ValueError):
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """The run's configuration from parsed ``train_slr.py`` flags: the method's paper defaults,
-    then the presets, the gains, ``--set`` and the loop flags. Raises :class:`ConfigError` for a
+    then the presets (randomisation, termination, spawn, control, network sizes), the gains, ``--set`` and the loop flags. Raises :class:`ConfigError` for a
     configuration that cannot run, before anything is built."""
     problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--max-iterations": (args.max_iterations, ">=1"),
                                 "--save-interval": (args.save_interval, ">=1")})
@@ -73,6 +78,10 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     cfg.env.init_state = SPAWNS[args.spawn]()
     for name, value in CONTROLS[args.control].items():
         setattr(cfg.env, name, value)
+    if args.arch is not None:
+        preset = ARCHITECTURES[args.arch]()
+        for name in ARCHITECTURE_FIELDS:
+            setattr(cfg.algorithm.network, name, getattr(preset, name))
     for name in ("kp", "kd"):
         if getattr(args, name) is not None:
             setattr(cfg.env, name, getattr(args, name))
@@ -162,7 +171,20 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
-    if args.resume:
+    from slr_warp.runners import checkpoint as ckpt
+
+    resumed = None
+    if args.resume:  # a missing, foreign or mismatched checkpoint is refused before anything is built
+        try:
+            resumed = ckpt.read(Path(args.resume))
+            ckpt.check_compatible(resumed, cfg)
+        except ckpt.CheckpointError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    from_weights = resumed is not None and ckpt.starts_from_weights(resumed)
+    if from_weights:  # an imported policy: a new run that starts from its weights
+        cfg.runner.init_weights = str(Path(args.resume).resolve())
+    if args.resume and not from_weights:
         log_dir = Path(args.log_dir) if args.log_dir else Path(args.resume).resolve().parent
         problem = _later_checkpoints(Path(args.resume), log_dir)
         if problem:
@@ -174,16 +196,6 @@ def main(argv: list[str] | None = None) -> int:
         if held:
             print(f"error: --log-dir {log_dir} already holds a run's checkpoints ({held[0].name}, ...): pass "
                   f"--resume {log_dir}/model_N.pt to continue it, or another --log-dir for a new run", file=sys.stderr)
-            return 2
-    from slr_warp.runners import checkpoint as ckpt
-
-    resumed = None
-    if args.resume:  # a missing, foreign or mismatched checkpoint is refused before anything is built
-        try:
-            resumed = ckpt.read(Path(args.resume))
-            ckpt.check_compatible(resumed, cfg)
-        except ckpt.CheckpointError as exc:
-            print(f"error: {exc}", file=sys.stderr)
             return 2
     problem = unwritable(log_dir, keep=False)  # the runner makes the folder once training starts
     if problem:

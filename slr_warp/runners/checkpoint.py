@@ -109,11 +109,27 @@ def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]
 
 # Keys that may differ between a checkpoint's run and the run that resumes it.
 RESUMABLE_CHANGES = ("runner.max_iterations", "runner.save_interval", "runner.capture_policy", "runner.capture_update",
-                     "runner.random_episode_start", "env.cuda_stream")
+                     "runner.random_episode_start", "runner.init_weights", "env.cuda_stream")
+
+
+# What the weights of a policy were trained to read and write: a start from weights only (an imported
+# policy) must keep these; the rest of the run's configuration is the new run's own.
+WEIGHT_KEYS = ("algorithm.method", "algorithm.network.", "env.observations.history_length",
+               "env.observations.ang_vel_scale", "env.observations.lin_vel_cmd_scale",
+               "env.observations.yaw_cmd_scale", "env.observations.joint_pos_scale",
+               "env.observations.joint_vel_scale", "env.observations.clip", "env.action_scale",
+               "env.hip_action_scale", "env.action_filter", "env.action_clip")
+
+
+def starts_from_weights(checkpoint: dict[str, Any]) -> bool:
+    """True for a checkpoint that holds a policy but no run state to continue (no env state):
+    an imported policy. Training from it starts a new run at its weights."""
+    return "env" not in checkpoint
 
 
 def check_compatible(checkpoint: dict[str, Any], cfg) -> None:
-    """Raise CheckpointError unless ``checkpoint`` was written by a run with the same config."""
+    """Raise CheckpointError unless ``checkpoint`` was written by a run with the same config (for a
+    start from weights: the same :data:`WEIGHT_KEYS`)."""
     if "config" not in checkpoint:
         raise CheckpointError("checkpoint has no saved config: it was not written by slr-warp's trainer")
     try:
@@ -124,6 +140,18 @@ def check_compatible(checkpoint: dict[str, Any], cfg) -> None:
     diffs = [
         d for d in config_differences(saved, to_dict(cfg), defaults=defaults) if not d.startswith(RESUMABLE_CHANGES)
     ]
+    if starts_from_weights(checkpoint):
+        # the std comes with the weights
+        diffs = [d for d in diffs if d.startswith(WEIGHT_KEYS) and not d.startswith("algorithm.network.init_noise_std")]
+        if diffs:
+            flags = json.loads(checkpoint.get("imported", "{}")).get("train_flags", "")
+            hint = f" (it was imported for: {flags})" if flags else ""
+            listed = "\n  ".join(diffs[:20])
+            raise CheckpointError(
+                "the policy in the checkpoint was trained for other networks, observations or actions (saved != "
+                f"requested):\n  {listed}\nTrain on from it with flags that keep these{hint}."
+            )
+        return
     if diffs:
         listed = "\n  ".join(diffs[:20])
         raise CheckpointError(

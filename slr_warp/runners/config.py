@@ -53,6 +53,8 @@ class RunnerConfig:
     # a fresh run starts every env at a random step of its episode (legged_gym, Isaac Lab and the
     # released SLR code train with init_at_random_ep_len=True), so time-outs come spread out
     random_episode_start: bool = True
+    # the checkpoint whose weights a new run started from (an imported policy), else empty
+    init_weights: str = ""
 
 
 @dataclass

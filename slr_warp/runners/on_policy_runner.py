@@ -230,7 +230,8 @@ class OnPolicyRunner:
         ckpt.write_atomic(Path(path), payload)
 
     def load(self, path: str | Path, state: dict | None = None) -> None:
-        """Resume from a checkpoint written by :meth:`save` for the same configuration.
+        """Resume from a checkpoint written by :meth:`save` for the same configuration, or start
+        from the weights of one without run state (an imported policy, iteration 0).
 
         ``state``: the checkpoint at ``path`` already read (:func:`checkpoint.read`, on any
         device), so that it is not read twice; its tensors are copied to this run's devices.
@@ -238,6 +239,9 @@ class OnPolicyRunner:
         if state is None:
             state = ckpt.read(Path(path), map_location=self.device)
         ckpt.check_compatible(state, self.cfg)
+        if ckpt.starts_from_weights(state):  # an imported policy: a new run from its weights
+            self.alg.load_state_dict(state["algorithm"], load_optimizer=False)
+            return
         try:
             self.alg.load_state_dict(state["algorithm"])
             if self.is_main:  # the checkpoint holds rank 0's envs; other ranks keep their own
