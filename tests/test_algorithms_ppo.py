@@ -113,6 +113,27 @@ def test_update_changes_parameters_and_logs_finite(method):
     assert 1e-5 <= logs["lr"] <= 1e-2
 
 
+@pytest.mark.parametrize("method", ["slr", "ppo"])
+def test_a_critic_warmup_step_moves_the_critic_alone_and_lowers_its_loss(method):
+    torch.manual_seed(0)
+    cfg = _cfg(method)
+    ppo = build_algorithm(cfg, OBS, ACT, HIST)
+    storage = build_storage(cfg, ENVS, OBS, ACT, HIST)
+    _fill(ppo, storage)
+    before = {k: v.clone() for k, v in ppo.policy.state_dict().items()}
+    batch = storage.gather(torch.arange(ENVS * STEPS))
+    first = float(ppo._value_loss(ppo.policy.value(batch.obs, batch.history), batch))
+    logs = ppo.update(storage, critic_only=True)
+    assert set(logs) == {"value", "lr"} and logs["lr"] == pytest.approx(cfg.ppo.learning_rate)
+    after = ppo.policy.state_dict()
+    for name, value in before.items():
+        moved = not torch.equal(value, after[name])
+        assert moved == name.startswith("critic."), name
+    assert not any(ppo.optimizer.state[p] for p in ppo.policy.actor.parameters())  # no Adam moments yet
+    # the value loss on the same samples (returns fixed) went down
+    assert float(ppo._value_loss(ppo.policy.value(batch.obs, batch.history), batch)) < first
+
+
 @pytest.mark.parametrize("lr", [1e-3, 1.2e-5, 8e-3])
 @pytest.mark.parametrize("kl", [0.05, 0.001, 0.01, 0.0, 0.02, 0.005, 0.0025])
 def test_device_learning_rate_rule_matches_the_host_rule(lr, kl):

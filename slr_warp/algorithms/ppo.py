@@ -193,14 +193,7 @@ class PPO:
             -advantages * ratio,
             -advantages * torch.clamp(ratio, 1.0 - cfg.clip_param, 1.0 + cfg.clip_param),
         ).mean()
-        value_error = (ev.value - batch.returns).square()
-        if cfg.use_clipped_value_loss:
-            clipped = batch.old_values + (ev.value - batch.old_values).clamp(
-                -cfg.clip_param, cfg.clip_param
-            )
-            value_loss = torch.max(value_error, (clipped - batch.returns).square()).mean()
-        else:
-            value_loss = value_error.mean()
+        value_loss = self._value_loss(ev.value, batch)
         entropy = ev.entropy.mean()
         loss = surrogate + cfg.value_loss_coef * value_loss - cfg.entropy_coef * entropy
         with torch.no_grad():
@@ -213,6 +206,38 @@ class PPO:
             "clip_fraction": clip_fraction,
         }
         return loss, logs
+
+    def _value_loss(self, value: Tensor, batch: Batch) -> Tensor:
+        """Mean squared error of V against the returns, clipped around the rollout's values."""
+        cfg = self.cfg
+        value_error = (value - batch.returns).square()
+        if not cfg.use_clipped_value_loss:
+            return value_error.mean()
+        clipped = batch.old_values + (value - batch.old_values).clamp(-cfg.clip_param, cfg.clip_param)
+        return torch.max(value_error, (clipped - batch.returns).square()).mean()
+
+    def critic_step(self, batch: Batch) -> dict[str, Tensor]:
+        """One gradient step of the value loss alone, on the critic's own layers: a critic warm-up
+        (a fresh critic beside a trained actor). The actor, its std, the encoder and every other
+        network keep their weights (their gradients are dropped, so Adam leaves them and their
+        moments untouched) and the learning rate is not adapted (the policy does not move)."""
+        cfg = self.cfg
+        value_loss = self._value_loss(self.policy.value(batch.obs, batch.history, batch.extras), batch)
+        self.optimizer.zero_grad(set_to_none=True)
+        (cfg.value_loss_coef * value_loss).backward()
+        critic = {id(p) for p in self.policy.critic.parameters()}
+        for group in self.optimizer.param_groups:
+            for p in group["params"]:
+                if id(p) not in critic:
+                    p.grad = None
+        if self.distributed is not None:
+            self.distributed.average_gradients(list(self.policy.critic.parameters()))
+        for group in self.optimizer.param_groups:
+            params = [p for p in group["params"] if p.grad is not None]
+            if params:
+                nn.utils.clip_grad_norm_(params, group.get("max_grad_norm", cfg.max_grad_norm))
+        self.optimizer.step()
+        return {"value": value_loss.detach()}
 
     def advantage_statistics(self, storage: RolloutStorage) -> tuple[Tensor | None, Tensor | None]:
         """Mean and std of the whole rollout's advantages (0-d) for batch normalisation, else None."""
@@ -249,19 +274,22 @@ class PPO:
         return {key: value.detach() if isinstance(value, Tensor) else value for key, value in logs.items()}
 
     def update(
-        self, storage: RolloutStorage, generator: torch.Generator | None = None
+        self, storage: RolloutStorage, generator: torch.Generator | None = None, critic_only: bool = False
     ) -> dict[str, float]:
         """Run ``num_learning_epochs x num_mini_batches`` gradient steps on a full rollout
-        whose returns are computed, then clear the storage.
+        whose returns are computed, then clear the storage (``critic_only``: steps of
+        :meth:`critic_step`).
 
         Returns the mean over minibatches of ``surrogate``, ``value``, ``entropy``, ``kl``,
-        ``clip_fraction`` and every extension's ``"<name>/<key>"``, plus the final ``lr``.
+        ``clip_fraction`` and every extension's ``"<name>/<key>"`` (``value`` alone with
+        ``critic_only``), plus the final ``lr``.
         """
         adv_mean, adv_std = self.advantage_statistics(storage)
         sums: dict[str, Tensor | float] = {}
         count = 0
         for index in storage.minibatch_indices(self.cfg.num_mini_batches, self.cfg.num_learning_epochs, generator):
-            logs = self.minibatch_step(storage.gather(index), adv_mean, adv_std)
+            batch = storage.gather(index)
+            logs = self.critic_step(batch) if critic_only else self.minibatch_step(batch, adv_mean, adv_std)
             for key, value in logs.items():
                 sums[key] = sums.get(key, 0.0) + value
             count += 1

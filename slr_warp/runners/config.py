@@ -55,6 +55,9 @@ class RunnerConfig:
     random_episode_start: bool = True
     # the checkpoint whose weights a new run started from (an imported policy), else empty
     init_weights: str = ""
+    # the first iterations train the critic alone (actor, std and encoder kept): a fresh critic
+    # beside a trained actor (a start from imported weights) learns values before the policy moves
+    critic_warmup_iterations: int = 0
 
 
 @dataclass

@@ -88,7 +88,9 @@ class OnPolicyRunner:
         """The learning phase on the collected rollout (PPO + the method's extensions); rolled
         back when it leaves a non-finite loss or weight (``train/skipped_updates`` counts them)."""
         self.guard.snapshot()
-        if not self.cfg.runner.capture_update:
+        if self.warming_up:
+            losses = self.alg.update(self.storage, critic_only=True)
+        elif not self.cfg.runner.capture_update:
             losses = self.alg.update(self.storage)
         else:
             if self._update is None:  # after any checkpoint load: the optimiser's state is final here
@@ -98,6 +100,11 @@ class OnPolicyRunner:
             self.console.print(f"[yellow]iteration {self.iteration + 1}: non-finite losses or weights, the update "
                                f"was rolled back ({self.guard.in_a_row} in a row)[/yellow]")
         return losses
+
+    @property
+    def warming_up(self) -> bool:
+        """True while the next learning phase trains the critic alone (``runner.critic_warmup_iterations``)."""
+        return self.iteration < self.cfg.runner.critic_warmup_iterations
 
     def _history(self):
         """The env's live history view when the method reads o^H, else None."""
@@ -157,6 +164,7 @@ class OnPolicyRunner:
             scalars["train/learning_rate"] = losses["lr"]
             scalars["train/action_std"] = float(self.alg.policy.action_std.detach().mean())
             scalars["train/skipped_updates"] = float(self.guard.skipped)
+            scalars["train/critic_warmup"] = float(self.iteration <= self.cfg.runner.critic_warmup_iterations)
             scalars.update(self.stats.summary())
             scalars["perf/collection_time"] = t1 - t0
             scalars["perf/learning_time"] = t2 - t1
@@ -206,7 +214,7 @@ class OnPolicyRunner:
         self.console.print(
             f"[bold]it {self.iteration:>5}/{last}[/bold]  {s['perf/env_steps_per_s']:>9.0f} steps/s  "
             f"reward {reward:8.3f}  ep len {length:6.1f}{level_text}  "
-            f"value {s['loss/value']:.4f}  surr {s['loss/surrogate']:+.4f}  "
+            f"value {s['loss/value']:.4f}  surr {s.get('loss/surrogate', float('nan')):+.4f}  "
             f"std {s['train/action_std']:.3f}  ETA {eta:6.0f} s",
             highlight=False,
         )
