@@ -72,6 +72,26 @@ def test_training_writes_events_and_checkpoints_and_resumes_exactly(tmp_path, al
             assert again[0][key] == pytest.approx(value, rel=1e-4, abs=1e-6), key
 
 
+def test_a_critic_warmup_keeps_the_policy_then_starts_its_updates_at_the_smallest_rate(tmp_path):
+    cfg = small_config()
+    cfg.terrain = "plane"
+    cfg.runner.critic_warmup_iterations = 2
+    runner = make_runner(cfg, tmp_path / "run")
+    start = {k: v.clone() for k, v in runner.alg.policy.state_dict().items()}
+    history = runner.learn(2)
+    after = runner.alg.policy.state_dict()
+    assert all(torch.equal(v, after[k]) == (not k.startswith("critic.")) for k, v in start.items())
+    assert [h["train/critic_warmup"] for h in history] == [1.0, 1.0]
+    assert [h["train/learning_rate"] for h in history] == pytest.approx([cfg.algorithm.ppo.learning_rate] * 2)
+    rates = []
+    update = runner.alg.update
+    runner.alg.update = lambda *a, **k: rates.append(runner.alg.learning_rate) or update(*a, **k)
+    third = runner.learn(1)[0]
+    assert third["train/critic_warmup"] == 0.0 and "loss/surrogate" in third
+    assert not torch.equal(start["actor.0.weight"], runner.alg.policy.state_dict()["actor.0.weight"])
+    assert rates == pytest.approx([cfg.algorithm.ppo.lr_min])  # the policy's first update starts at lr_min
+
+
 def test_episode_statistics_continue_across_a_resume(tmp_path):
     cfg = small_config("ppo")
     cfg.terrain = "plane"

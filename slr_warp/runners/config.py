@@ -55,8 +55,9 @@ class RunnerConfig:
     random_episode_start: bool = True
     # the checkpoint whose weights a new run started from (an imported policy), else empty
     init_weights: str = ""
-    # the first iterations train the critic alone (actor, std and encoder kept): a fresh critic
-    # beside a trained actor (a start from imported weights) learns values before the policy moves
+    # a warm start of a trained actor beside a fresh critic (a start from imported weights): the
+    # first iterations train the critic alone at algorithm.ppo.learning_rate (actor, std and encoder
+    # kept), then the adaptive learning rate starts from algorithm.ppo.lr_min and the KL rule raises it
     critic_warmup_iterations: int = 0
 
 

@@ -88,6 +88,9 @@ class OnPolicyRunner:
         """The learning phase on the collected rollout (PPO + the method's extensions); rolled
         back when it leaves a non-finite loss or weight (``train/skipped_updates`` counts them)."""
         self.guard.snapshot()
+        warmup = self.cfg.runner.critic_warmup_iterations
+        if warmup and self.iteration == warmup:  # the policy's first update after the warm-up starts small
+            self.alg.learning_rate = self.cfg.algorithm.ppo.lr_min
         if self.warming_up:
             losses = self.alg.update(self.storage, critic_only=True)
         elif not self.cfg.runner.capture_update:
