@@ -144,6 +144,10 @@ def test_training_starts_from_the_imported_weights(imported, tmp_path, capsys):
     assert saved["runner"]["init_weights"] == str(imported.resolve())
     state = ckpt.read(run / "model_1.pt")
     assert state["iteration"] == 1 and "env" in state
+    base[base.index("--max-iterations") + 1] = "2"
+    base[base.index("--resume") + 1] = str(run / "model_1.pt")
+    assert train_cli.main(base + flags) == 0  # an ordinary resume of the new run keeps the record of its start
+    assert json.loads((run / "config.json").read_text())["runner"]["init_weights"] == str(imported.resolve())
     start = ckpt.read(imported)["algorithm"]["model"]
     moved = max(float((state["algorithm"]["model"][k] - v).abs().max()) for k, v in start.items())
     assert 0.0 < moved < 0.5  # one update away from the imported weights, not from a fresh draw

@@ -184,6 +184,10 @@ def main(argv: list[str] | None = None) -> int:
     from_weights = resumed is not None and ckpt.starts_from_weights(resumed)
     if from_weights:  # an imported policy: a new run that starts from its weights
         cfg.runner.init_weights = str(Path(args.resume).resolve())
+    elif resumed is not None:  # a resumed run keeps the record of where it started
+        import json
+
+        cfg.runner.init_weights = json.loads(resumed["config"]).get("runner", {}).get("init_weights", "")
     if args.resume and not from_weights:
         log_dir = Path(args.log_dir) if args.log_dir else Path(args.resume).resolve().parent
         problem = _later_checkpoints(Path(args.resume), log_dir)
