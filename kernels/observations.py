@@ -1,4 +1,4 @@
-"""Base-frame quantities, the 45-dim proprioceptive observation and its history buffer.
+"""The 45-dim proprioceptive observation and its history buffer.
 
 Observation layout (:data:`OBS_TERMS`, ``OBS_DIM = 45``): base angular velocity in the body frame
 (3, scaled), projected gravity (3), commands vx, vy, yaw rate (3, scaled), joint position minus
@@ -40,43 +40,6 @@ OBS_COMMANDS = wp.constant(OBS_SLICES["commands"].start)
 OBS_JOINT_POS = wp.constant(OBS_SLICES["joint_pos"].start)
 OBS_JOINT_VEL = wp.constant(OBS_SLICES["joint_vel"].start)
 OBS_ACTIONS = wp.constant(OBS_SLICES["last_actions"].start)
-
-
-@wp.func
-def base_quat(joint_q: wp.array[float], start: int) -> wp.quat:
-    """Base orientation (x, y, z, w) from a free joint's coordinates starting at ``start``."""
-    return wp.normalize(wp.quat(joint_q[start + 3], joint_q[start + 4], joint_q[start + 5], joint_q[start + 6]))
-
-
-@wp.kernel
-def base_state_kernel(
-    joint_q: wp.array[float],
-    joint_qd: wp.array[float],
-    coord_stride: int,
-    dof_stride: int,
-    # outputs
-    base_pos: wp.array[wp.vec3],
-    base_quat_out: wp.array[wp.quat],
-    base_lin_vel_b: wp.array[wp.vec3],
-    base_ang_vel_b: wp.array[wp.vec3],
-    projected_gravity: wp.array[wp.vec3],
-):
-    """Base position [m], orientation, body-frame velocities [m/s, rad/s], gravity direction.
-
-    Newton's free-joint velocity is (linear, angular) in the world frame; both are rotated into the
-    base frame here. Launch dim num_envs.
-    """
-    env = wp.tid()
-    c = env * coord_stride
-    d = env * dof_stride
-    q = base_quat(joint_q, c)
-    base_pos[env] = wp.vec3(joint_q[c + 0], joint_q[c + 1], joint_q[c + 2])
-    base_quat_out[env] = q
-    v_w = wp.vec3(joint_qd[d + 0], joint_qd[d + 1], joint_qd[d + 2])
-    w_w = wp.vec3(joint_qd[d + 3], joint_qd[d + 4], joint_qd[d + 5])
-    base_lin_vel_b[env] = wp.quat_rotate_inv(q, v_w)
-    base_ang_vel_b[env] = wp.quat_rotate_inv(q, w_w)
-    projected_gravity[env] = wp.quat_rotate_inv(q, wp.vec3(0.0, 0.0, -1.0))
 
 
 @wp.kernel

@@ -7,7 +7,7 @@ released code uses 0.2).
 Every physics substep the torque ``tau = s * (Kp (q_target - q) - Kd qdot)`` is clipped at the
 effort limit and written to Newton's ``control.joint_f`` (the solver does not clamp it). ``s`` is a
 per-joint motor-strength factor (1 without randomisation); Kp and Kd are per env and joint so that
-domain randomisation can scale them.
+domain randomisation can scale them. At a reset the action history a_{t-1}, a_{t-2} starts at 0.
 """
 
 from __future__ import annotations
@@ -92,3 +92,25 @@ def pd_torque_kernel(
         for k in range(3):
             joint_f[env * dof_stride + k] = f[k]
             joint_f[env * dof_stride + 3 + k] = 0.0
+
+
+@wp.kernel
+def shift_actions_kernel(
+    actions: wp.array2d[float],
+    done: wp.array[wp.int32],
+    shift: int,
+    # outputs
+    actions_prev: wp.array2d[float],
+    actions_prev2: wp.array2d[float],
+):
+    """a_{t-2} <- a_{t-1} <- a_t, zeroed for worlds that were just reset; dim (num_envs, 12).
+
+    With ``shift == 0`` only the reset worlds are written (zeroed).
+    """
+    env, j = wp.tid()
+    if done[env] != 0:
+        actions_prev2[env, j] = 0.0
+        actions_prev[env, j] = 0.0
+    elif shift != 0:
+        actions_prev2[env, j] = actions_prev[env, j]
+        actions_prev[env, j] = actions[env, j]

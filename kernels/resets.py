@@ -183,28 +183,6 @@ def reset_state_kernel(
 
 
 @wp.kernel
-def shift_actions_kernel(
-    actions: wp.array2d[float],
-    done: wp.array[wp.int32],
-    shift: int,
-    # outputs
-    actions_prev: wp.array2d[float],
-    actions_prev2: wp.array2d[float],
-):
-    """a_{t-2} <- a_{t-1} <- a_t, zeroed for worlds that were just reset; dim (num_envs, 12).
-
-    With ``shift == 0`` only the reset worlds are written (zeroed).
-    """
-    env, j = wp.tid()
-    if done[env] != 0:
-        actions_prev2[env, j] = 0.0
-        actions_prev[env, j] = 0.0
-    elif shift != 0:
-        actions_prev2[env, j] = actions_prev[env, j]
-        actions_prev[env, j] = actions[env, j]
-
-
-@wp.kernel
 def curriculum_mask_kernel(
     done: wp.array[wp.int32],
     diverged: wp.array[wp.int32],

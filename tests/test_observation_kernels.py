@@ -1,10 +1,12 @@
-"""Base state, observation and history kernels against NumPy re-computations."""
+"""Base state (``kernels/kinematics``, the observation's input), observation and history kernels against
+NumPy re-computations."""
 
 import numpy as np
 import warp as wp
 
 from slr_warp.envs.config import EnvConfig
 from slr_warp.envs.observations import observation_scales
+from slr_warp.kernels import kinematics as kin_k
 from slr_warp.kernels import observations as obs_k
 
 N, H, D, COORD, DOF = 4, 10, 45, 19, 18
@@ -32,7 +34,7 @@ def random_state(rng):
 def run_base_state(joint_q, joint_qd):
     outs = [wp.zeros(N, dtype=t, device="cpu") for t in (wp.vec3, wp.quat, wp.vec3, wp.vec3, wp.vec3)]
     wp.launch(
-        obs_k.base_state_kernel, dim=N,
+        kin_k.base_state_kernel, dim=N,
         inputs=[wp.array(joint_q.ravel()), wp.array(joint_qd.ravel()), COORD, DOF], outputs=outs, device="cpu",
     )
     return [o.numpy() for o in outs]

@@ -144,3 +144,29 @@ def test_external_force_acts_for_its_substeps_then_stops():
     np.testing.assert_array_equal(seen[:, 1], [30, 30, 30, 0])
     np.testing.assert_array_equal(seen[:, 2], [0, 0, 0, 0])
     np.testing.assert_array_equal(left.numpy(), [0, 0, 0])
+
+
+def test_shift_actions():
+    a = np.arange(24, dtype=np.float32).reshape(2, 12)
+    prev = wp.array(np.full((2, 12), 5.0, np.float32))
+    prev2 = wp.array(np.full((2, 12), 3.0, np.float32))
+    wp.launch(pd_k.shift_actions_kernel, dim=(2, 12),
+              inputs=[wp.array(a), wp.array(np.array([0, 1], np.int32), dtype=wp.int32), 1],
+              outputs=[prev, prev2], device="cpu")
+    np.testing.assert_array_equal(prev.numpy()[0], a[0])
+    np.testing.assert_array_equal(prev2.numpy()[0], 5.0)
+    np.testing.assert_array_equal(prev.numpy()[1], 0.0)
+    np.testing.assert_array_equal(prev2.numpy()[1], 0.0)
+
+
+def test_shift_zero_only_zeroes_the_reset_worlds():
+    a = np.arange(36, dtype=np.float32).reshape(3, 12)
+    prev = wp.array(np.full((3, 12), 5.0, np.float32))
+    prev2 = wp.array(np.full((3, 12), 3.0, np.float32))
+    wp.launch(pd_k.shift_actions_kernel, dim=(3, 12),
+              inputs=[wp.array(a), wp.array(np.array([0, 1, 0], np.int32), dtype=wp.int32), 0],
+              outputs=[prev, prev2], device="cpu")
+    np.testing.assert_array_equal(prev.numpy()[[0, 2]], 5.0)  # untouched: no shift on a reset call
+    np.testing.assert_array_equal(prev2.numpy()[[0, 2]], 3.0)
+    np.testing.assert_array_equal(prev.numpy()[1], 0.0)
+    np.testing.assert_array_equal(prev2.numpy()[1], 0.0)

@@ -139,19 +139,6 @@ def test_reset_draws_are_reproducible():
     assert not np.allclose(a, c)
 
 
-def test_shift_actions():
-    a = np.arange(24, dtype=np.float32).reshape(2, 12)
-    prev = wp.array(np.full((2, 12), 5.0, np.float32))
-    prev2 = wp.array(np.full((2, 12), 3.0, np.float32))
-    wp.launch(reset_k.shift_actions_kernel, dim=(2, 12),
-              inputs=[wp.array(a), wp.array(np.array([0, 1], np.int32), dtype=wp.int32), 1],
-              outputs=[prev, prev2], device="cpu")
-    np.testing.assert_array_equal(prev.numpy()[0], a[0])
-    np.testing.assert_array_equal(prev2.numpy()[0], 5.0)
-    np.testing.assert_array_equal(prev.numpy()[1], 0.0)
-    np.testing.assert_array_equal(prev2.numpy()[1], 0.0)
-
-
 def test_base_speed_has_its_own_limit():
     # max_base_speed 100 m/s applies to the 6 base dofs, max_joint_speed 1000 rad/s to the joints:
     # 150 m/s on the base diverges, 150 rad/s on a joint does not, 999 rad/s on a joint does not either
@@ -166,19 +153,6 @@ def test_base_speed_has_its_own_limit():
     np.testing.assert_array_equal(diverged, [1, 1, 0, 0])
     np.testing.assert_array_equal(done, [1, 1, 0, 0])
     assert count == 2
-
-
-def test_shift_zero_only_zeroes_the_reset_worlds():
-    a = np.arange(36, dtype=np.float32).reshape(3, 12)
-    prev = wp.array(np.full((3, 12), 5.0, np.float32))
-    prev2 = wp.array(np.full((3, 12), 3.0, np.float32))
-    wp.launch(reset_k.shift_actions_kernel, dim=(3, 12),
-              inputs=[wp.array(a), wp.array(np.array([0, 1, 0], np.int32), dtype=wp.int32), 0],
-              outputs=[prev, prev2], device="cpu")
-    np.testing.assert_array_equal(prev.numpy()[[0, 2]], 5.0)  # untouched: no shift on a reset call
-    np.testing.assert_array_equal(prev2.numpy()[[0, 2]], 3.0)
-    np.testing.assert_array_equal(prev.numpy()[1], 0.0)
-    np.testing.assert_array_equal(prev2.numpy()[1], 0.0)
 
 
 def test_curriculum_mask_marks_the_done_worlds_but_not_the_diverged_and_leaves_the_global_one():

@@ -1,5 +1,5 @@
 """Base, joint and foot state of Go2Env read from Newton's state: allocates once, launches the
-kernels of ``kernels/kinematics`` (and the base-state kernel of ``kernels/observations``)."""
+kernels of ``kernels/kinematics``."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ import newton
 from slr_warp.envs.scene import RobotLayout
 from slr_warp.envs.terrain import HeightGrid
 from slr_warp.kernels import kinematics as kin_k
-from slr_warp.kernels import observations as obs_k
 from slr_warp.robots import go2
 
 JOINT_COUNT = go2.NUM_JOINTS
@@ -67,7 +66,7 @@ class Kinematics:
         """Every array above but ``end_base_pos`` and ``joint_vel_prev``, from Newton ``state``."""
         lay = self.layout
         wp.launch(
-            obs_k.base_state_kernel,
+            kin_k.base_state_kernel,
             dim=self.num_envs,
             inputs=[state.joint_q, state.joint_qd, lay.coord_stride, lay.dof_stride],
             outputs=[self.base_pos, self.base_quat, self.base_lin_vel_b, self.base_ang_vel_b, self.projected_gravity],

@@ -11,7 +11,6 @@ from slr_warp.envs.randomization import DomainRandomizer
 from slr_warp.envs.scene import RobotLayout
 from slr_warp.kernels import kinematics as kin_k
 from slr_warp.kernels import pd_control as pd_k
-from slr_warp.kernels import resets as reset_k
 from slr_warp.robots import go2
 
 JOINT_COUNT = go2.NUM_JOINTS
@@ -98,7 +97,7 @@ class PDController:
     def shift_actions(self, done: wp.array, shift: bool) -> None:
         """Zero the action history of the worlds in ``done``; with ``shift`` move the others' on by one step."""
         wp.launch(
-            reset_k.shift_actions_kernel,
+            pd_k.shift_actions_kernel,
             dim=(self.num_envs, JOINT_COUNT),
             inputs=[self.actions, done, int(shift)],
             outputs=[self.actions_prev, self.actions_prev2],
