@@ -233,6 +233,28 @@ compute_rewards = reward_kernel(TERMS)
 
 
 @wp.kernel
+def drop_diverged_rewards_kernel(
+    diverged: wp.array[wp.int32],
+    # outputs
+    reward: wp.array[float],
+    term_values: wp.array2d[float],
+    episode_sums: wp.array2d[float],
+):
+    """Zero the reward, terms and episode sums of diverged worlds; launch dim num_envs.
+
+    Their state was not finite, so their reward may not be either: one exploding world must not
+    turn the returns (and then the networks) into NaN.
+    """
+    env = wp.tid()
+    if diverged[env] == 0:
+        return
+    reward[env] = 0.0
+    for k in range(term_values.shape[1]):
+        term_values[env, k] = 0.0
+        episode_sums[env, k] = 0.0
+
+
+@wp.kernel
 def collect_and_reset_episode_sums(
     reset_mask: wp.array(dtype=Any),
     # outputs

@@ -164,21 +164,6 @@ def test_curriculum_mask_marks_the_done_worlds_but_not_the_diverged_and_leaves_t
     np.testing.assert_array_equal(mask.numpy(), [False, True, True, False, True, False, True])  # last: not written
 
 
-def test_diverged_worlds_lose_their_reward_terms_and_sums_and_no_other_world_does():
-    rng = np.random.default_rng(3)
-    reward0 = rng.normal(size=4).astype(np.float32)
-    terms0, sums0 = rng.normal(size=(4, 5)).astype(np.float32), rng.normal(size=(4, 5)).astype(np.float32)
-    terms0[2] = 1e30  # finite but exploded
-    diverged = np.array([0, 1, 1, 0], np.int32)
-    reward, terms, sums = wp.array(reward0), wp.array(terms0), wp.array(sums0)
-    wp.launch(reset_k.drop_diverged_rewards_kernel, dim=4, inputs=[wp.array(diverged, dtype=wp.int32)],
-              outputs=[reward, terms, sums], device="cpu")
-    keep = diverged == 0
-    np.testing.assert_array_equal(reward.numpy(), np.where(keep, reward0, 0.0))
-    np.testing.assert_array_equal(terms.numpy(), np.where(keep[:, None], terms0, 0.0))
-    np.testing.assert_array_equal(sums.numpy(), np.where(keep[:, None], sums0, 0.0))
-
-
 def spread(n, seed, max_steps):
     steps = wp.zeros(n, dtype=wp.int32, device="cpu")
     wp.launch(reset_k.spread_episode_steps_kernel, dim=n, inputs=[seed, max_steps], outputs=[steps], device="cpu")

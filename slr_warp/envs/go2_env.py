@@ -169,7 +169,7 @@ class Go2Env:
         """Reward of the step just simulated (before resets), per-term episode sums for logging."""
         rc = self.reward_computer
         rc.compute()
-        self.episodes.drop_diverged_rewards(rc)
+        rc.drop_diverged(self.episodes.diverged)
         rc.reset_episode_sums(self.episodes.done, self.cfg.episode_length_s)
         self.command_generator.update_curriculum(rc.term_totals, rc.reset_count, self.step_counter)
 

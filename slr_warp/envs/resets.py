@@ -8,7 +8,6 @@ import torch
 import warp as wp
 
 from slr_warp.envs.config import EnvConfig
-from slr_warp.envs.rewards import RewardComputer
 from slr_warp.envs.scene import RobotLayout
 from slr_warp.kernels import resets as reset_k
 from slr_warp.kernels.resets import END_REASONS
@@ -65,16 +64,6 @@ class Episodes:
             ],
             outputs=[self.episode_step, self.terminated, self.time_out, self.diverged, self.done, self.end_reason,
                      self.diverged_count],
-            device=self.device,
-        )
-
-    def drop_diverged_rewards(self, rewards: RewardComputer) -> None:
-        """Zero the reward, terms and episode sums of the diverged worlds (they may not be finite)."""
-        wp.launch(
-            reset_k.drop_diverged_rewards_kernel,
-            dim=self.num_envs,
-            inputs=[self.diverged],
-            outputs=[rewards.reward, rewards.term_values, rewards.episode_sums],
             device=self.device,
         )
 

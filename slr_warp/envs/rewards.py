@@ -75,6 +75,17 @@ class RewardComputer:
         )
         return self.reward
 
+    def drop_diverged(self, diverged: wp.array) -> None:
+        """Zero the reward, terms and episode sums of the worlds flagged in ``diverged`` ((N,) int32):
+        their state was not finite, so their reward may not be either."""
+        wp.launch(
+            rk.drop_diverged_rewards_kernel,
+            dim=self.num_envs,
+            inputs=[diverged],
+            outputs=[self.reward, self.term_values, self.episode_sums],
+            device=self.device,
+        )
+
     def reset_episode_sums(self, reset_mask: wp.array, episode_length_s: float) -> wp.array:
         """Write per-term episode means of the masked envs, then zero their episode sums.
 
