@@ -40,3 +40,20 @@ def contact_flags_kernel(
                 trunk_contact[w] = 1
             elif k >= 0:
                 foot_contact[w, k] = 1
+
+
+@wp.kernel
+def forget_contacts_kernel(
+    done: wp.array[wp.int32],
+    # outputs
+    trunk_contact: wp.array[wp.int32],
+    foot_contact: wp.array2d[wp.int32],
+):
+    """Clear the flags of the worlds with ``done != 0`` (just reset: the solver's contacts still
+    describe their previous episode); launch dim N."""
+    w = wp.tid()
+    if done[w] == 0:
+        return
+    trunk_contact[w] = 0
+    for f in range(foot_contact.shape[1]):
+        foot_contact[w, f] = 0

@@ -28,15 +28,14 @@ def privileged_kernel(
     done: wp.array[wp.int32],
     only_done: int,
     # outputs
-    foot_contact_out: wp.array2d[wp.int32],
     foot_height: wp.array2d[float],
     privileged: wp.array2d[float],
 ):
     """Assemble e_t (N, 10) and the foot heights (N, 4) [m, sole above ground]; launch dim N.
 
     ``friction[env] < 0`` means not randomised: ``nominal_friction`` is reported instead.
-    With ``only_done`` set, only envs with ``done[env] != 0`` (just reset, spawned in the air) are
-    written, with no foot contact (the solver's contacts still describe the previous episode).
+    With ``only_done`` set, only envs with ``done[env] != 0`` (just reset, spawned in the air, their
+    foot contacts cleared by the contact feature) are written.
     """
     env = wp.tid()
     fresh = done[env] != 0
@@ -52,9 +51,6 @@ def privileged_kernel(
         ground = terrain_height_at(heights, origin_x, origin_y, inv_scale, p[0], p[1])
         h = p[2] - foot_radius - ground
         contact = foot_contact[env, f]
-        if only_done != 0:
-            contact = 0
-        foot_contact_out[env, f] = contact
         foot_height[env, f] = h
         privileged[env, 2 + f] = h
         privileged[env, 6 + f] = float(contact)

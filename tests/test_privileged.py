@@ -8,6 +8,7 @@ import warp as wp
 
 from slr_warp.envs.config import go2_env, go2_eval_env
 from slr_warp.envs.go2_env import Go2Env
+from slr_warp.kernels import contacts as contact_k
 from slr_warp.kernels import privileged as priv_k
 
 
@@ -30,7 +31,7 @@ def test_privileged_kernel_matches_numpy():
             inputs=[wp.array(grid), 0.0, 0.0, 2.0, wp.array(feet, dtype=wp.vec3), 0.02, contact,
                     wp.array([friction], dtype=float), 0.8, wp.array([0.25], dtype=float),
                     wp.array([done], dtype=wp.int32), only_done],
-            outputs=[contact, foot_height, out],
+            outputs=[foot_height, out],
         )
         return foot_height.numpy()[0], out.numpy()[0]
 
@@ -42,12 +43,21 @@ def test_privileged_kernel_matches_numpy():
     assert e[0] == np.float32(1.7)
     _, e = run(done=0, only_done=0, friction=0.0)
     assert e[0] == 0.0
-    # refresh after a reset: untouched unless reset, and then no contacts
+    # refresh after a reset: untouched unless reset; the contacts are read, not written
     _, e = run(done=0, only_done=1)
     assert np.all(e == -5.0)
     _, e = run(done=1, only_done=1)
-    np.testing.assert_allclose(e, [0.8, 0.25, *expected_h, 0, 0, 0, 0], atol=1e-6)
-    np.testing.assert_array_equal(contact.numpy(), 0)
+    np.testing.assert_allclose(e, [0.8, 0.25, *expected_h, 1, 0, 1, 0], atol=1e-6)
+    np.testing.assert_array_equal(contact.numpy(), [[1, 0, 1, 0]])
+
+
+def test_forgetting_contacts_clears_only_the_reset_worlds():
+    trunk = wp.array(np.array([1, 1, 0], np.int32), dtype=wp.int32)
+    feet = wp.array(np.array([[1, 0, 1, 1], [1, 1, 1, 1], [0, 1, 0, 0]], np.int32), dtype=wp.int32)
+    wp.launch(contact_k.forget_contacts_kernel, dim=3, inputs=[wp.array(np.array([0, 1, 1], np.int32), dtype=wp.int32)],
+              outputs=[trunk, feet])
+    np.testing.assert_array_equal(trunk.numpy(), [1, 0, 0])
+    np.testing.assert_array_equal(feet.numpy(), [[1, 0, 1, 1], [0, 0, 0, 0], [0, 0, 0, 0]])
 
 
 def test_standing_robot_has_four_feet_on_the_ground():

@@ -35,6 +35,11 @@ class ContactFlags:
             device=self.device,
         )
 
+    def forget(self, done: wp.array) -> None:
+        """No contact for the worlds in ``done`` ((N,) int32), just reset, until the solver steps them."""
+        wp.launch(contact_k.forget_contacts_kernel, dim=self.trunk_contact.shape[0], inputs=[done],
+                  outputs=[self.trunk_contact, self.foot_contact], device=self.device)
+
     def carried_arrays(self) -> dict[str, wp.array]:
         # derived from the solver's contacts, kept so that a restored env reads exactly as it did
         return {"foot_contact": self.foot_contact}

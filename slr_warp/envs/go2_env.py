@@ -185,6 +185,7 @@ class Go2Env:
             ep.update_terrain_curriculum(self.terrain, self.state_0.body_q, self.command_generator.commands_2d)
         self.pd_control.shift_actions(ep.done, shift_actions)
         ep.reset_state(self.state_0, self.pd_control.default_joint_pos, self.step_counter)
+        self.contacts.forget(ep.done)
         self.pd_control.randomize(ep.done, self.step_counter)
         self.solver.reset(self.state_0, world_mask=ep.world_mask, flags=0)
 

@@ -21,7 +21,7 @@ class PrivilegedObservations:
     Arrays (N envs): ``privileged`` (N, 10) float32 (``privileged_t``: torch view), ``foot_height``
     (N, 4) float32 [m, sole above the terrain]; ``height_scan`` (a :class:`HeightScan`, or None)
     and its torch view ``height_scan_t`` (N, points). Friction and restitution come from
-    ``randomizer``; the foot contacts (N, 4) are passed in and rewritten for worlds just reset.
+    ``randomizer``; the foot contacts (N, 4) are passed in (``ContactFlags.foot_contact``).
     """
 
     def __init__(self, num_envs: int, height_grid: HeightGrid, randomizer: DomainRandomizer, layout: RobotLayout,
@@ -43,7 +43,7 @@ class PrivilegedObservations:
                only_reset: bool = False) -> None:
         """e_t from the feet (world positions [m], contacts) and the randomised materials, then the
         height scan around the bases in ``body_q``. With ``only_reset`` e_t of just the worlds in
-        ``done`` is refreshed (after their reset: no foot contact)."""
+        ``done`` is refreshed (after their reset)."""
         r = self.randomizer
         wp.launch(
             priv_k.privileged_kernel,
@@ -52,7 +52,7 @@ class PrivilegedObservations:
                 *self.height_grid.kernel_args(), foot_pos_w, go2.FOOT_RADIUS, foot_contact,
                 r.friction, go2.FOOT_FRICTION, r.restitution, done, int(only_reset),
             ],
-            outputs=[foot_contact, self.foot_height, self.privileged],
+            outputs=[self.foot_height, self.privileged],
             device=self.device,
         )
         if self.height_scan is not None:
