@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import warp as wp
 
-from .observations import OBS_COMMANDS
 from .random_streams import SITE_COMMANDS, stream_seed
 
 
@@ -118,40 +117,3 @@ def command_curriculum_kernel(
     y = lin_vel_ranges[1]
     lin_vel_ranges[0] = wp.vec2(wp.clamp(x[0] - step, max_lin_vel_x[0], 0.0), wp.clamp(x[1] + step, 0.0, max_lin_vel_x[1]))
     lin_vel_ranges[1] = wp.vec2(wp.clamp(y[0] - step, max_lin_vel_y[0], 0.0), wp.clamp(y[1] + step, 0.0, max_lin_vel_y[1]))
-
-
-@wp.kernel
-def set_commands_kernel(
-    new_commands: wp.array2d[float],
-    mask: wp.array[wp.int32],
-    episode_step: wp.array[wp.int32],
-    lin_scale: float,
-    yaw_scale: float,
-    # outputs
-    commands: wp.array[wp.vec3],
-    obs: wp.array2d[float],
-    history: wp.array3d[float],
-):
-    """Set the commands of masked envs and patch them into o_t and the newest history row.
-
-    ``new_commands`` (N, 3) [m/s, m/s, rad/s]; o_t holds the commands at columns 6..8, scaled by
-    (lin_scale, lin_scale, yaw_scale). An env at episode step 0 (just reset: every history row is
-    its first observation) gets the command in every row, as if it had been reset with it.
-    Launch dim N.
-    """
-    env = wp.tid()
-    if mask[env] == 0:
-        return
-    c = wp.vec3(new_commands[env, 0], new_commands[env, 1], new_commands[env, 2])
-    commands[env] = c
-    rows = history.shape[1]
-    first = rows - 1
-    if episode_step[env] == 0:
-        first = 0
-    for k in range(3):
-        scale = lin_scale
-        if k == 2:
-            scale = yaw_scale
-        obs[env, OBS_COMMANDS + k] = c[k] * scale
-        for t in range(first, rows):
-            history[env, t, OBS_COMMANDS + k] = c[k] * scale

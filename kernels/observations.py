@@ -123,6 +123,40 @@ def history_push_kernel(
 
 
 @wp.kernel
+def command_block_kernel(
+    commands: wp.array[wp.vec3],
+    mask: wp.array[wp.int32],
+    episode_step: wp.array[wp.int32],
+    lin_scale: float,
+    yaw_scale: float,
+    # outputs
+    obs: wp.array2d[float],
+    history: wp.array3d[float],
+):
+    """Write the commands (vx, vy [m/s], yaw rate [rad/s]) of masked envs, scaled by (lin_scale,
+    lin_scale, yaw_scale), into o_t's command block and the newest history row; launch dim N.
+
+    An env at episode step 0 (just reset: every history row is its first observation) gets them in
+    every row, as if it had been reset with them.
+    """
+    env = wp.tid()
+    if mask[env] == 0:
+        return
+    c = commands[env]
+    rows = history.shape[1]
+    first = rows - 1
+    if episode_step[env] == 0:
+        first = 0
+    for k in range(3):
+        scale = lin_scale
+        if k == 2:
+            scale = yaw_scale
+        obs[env, OBS_COMMANDS + k] = c[k] * scale
+        for t in range(first, rows):
+            history[env, t, OBS_COMMANDS + k] = c[k] * scale
+
+
+@wp.kernel
 def advance_counter_kernel(
     # outputs
     counter: wp.array[int],

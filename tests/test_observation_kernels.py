@@ -181,6 +181,27 @@ def test_history_only_fill_leaves_other_envs():
     np.testing.assert_array_equal(after[0], np.ones((H, D)))
 
 
+def test_commands_set_between_steps_reach_o_t_and_the_newest_history_row_or_every_row_at_step_0():
+    rng = np.random.default_rng(5)
+    obs0 = rng.normal(size=(N, D)).astype(np.float32)
+    hist0 = rng.normal(size=(N, H, D)).astype(np.float32)
+    commands = rng.uniform(-1, 1, (N, 3)).astype(np.float32)
+    mask, episode_step = np.array([1, 1, 0, 1], np.int32), np.array([5, 0, 0, 1], np.int32)
+    obs, history = wp.array(obs0), wp.array(hist0)
+    wp.launch(obs_k.command_block_kernel, dim=N,
+              inputs=[wp.array(commands, dtype=wp.vec3), wp.array(mask, dtype=wp.int32),
+                      wp.array(episode_step, dtype=wp.int32), 2.0, 0.25], outputs=[obs, history], device="cpu")
+    scaled = commands * np.array([2.0, 2.0, 0.25], np.float32)
+    block = obs_k.OBS_SLICES["commands"]
+    want_obs, want_hist = obs0.copy(), hist0.copy()
+    for env in np.flatnonzero(mask):
+        want_obs[env, block] = scaled[env]
+        rows = slice(0, H) if episode_step[env] == 0 else slice(H - 1, H)
+        want_hist[env, rows, block] = scaled[env]
+    np.testing.assert_array_equal(obs.numpy(), want_obs)
+    np.testing.assert_array_equal(history.numpy(), want_hist)
+
+
 def test_step_counter_advances_by_one_per_launch():
     counter = wp.array([41], dtype=int, device="cpu")
     for _ in range(3):

@@ -61,22 +61,15 @@ class CommandGenerator:
         """Let the command curriculum judge this step's finished episodes (see :class:`CommandCurriculum`)."""
         self.curriculum.update(term_totals, reset_count, step_counter)
 
-    def set(self, commands: torch.Tensor, mask: torch.Tensor | None, episode_step: wp.array, obs: wp.array,
-            history: wp.array) -> None:
-        """Write ``commands`` (N, 3) to the worlds in ``mask`` (all when None), into the command block of
-        ``obs`` and the newest ``history`` row too (every row for a world at episode step 0)."""
+    def set(self, commands: torch.Tensor, mask: torch.Tensor | None) -> wp.array:
+        """Write ``commands`` (N, 3) to the worlds in ``mask`` (all when None), between steps; returns
+        the mask as (N,) int32 (1: set)."""
         n = self.num_envs
-        cmd = torch.as_tensor(commands, dtype=torch.float32, device=self.commands_t.device).reshape(n, 3).contiguous()
+        cmd = torch.as_tensor(commands, dtype=torch.float32, device=self.commands_t.device).reshape(n, 3)
         m = torch.ones(n, dtype=torch.int32, device=cmd.device) if mask is None else \
             torch.as_tensor(mask, device=cmd.device).to(torch.int32).reshape(n).contiguous()
-        o = self.cfg.observations
-        wp.launch(
-            cmd_k.set_commands_kernel,
-            dim=n,
-            inputs=[wp.from_torch(cmd), wp.from_torch(m), episode_step, o.lin_vel_cmd_scale, o.yaw_cmd_scale],
-            outputs=[self.commands, obs, history],
-            device=self.device,
-        )
+        self.commands_t.copy_(torch.where(m[:, None] != 0, cmd, self.commands_t))
+        return wp.from_torch(m)
 
     def restart(self) -> None:
         """Zero the commands and set the curriculum's ranges back to the configured ones."""

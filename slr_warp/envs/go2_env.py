@@ -224,8 +224,8 @@ class Go2Env:
         resets): the way to script evaluations.
         """
         with wp.ScopedDevice(self.device):
-            self.command_generator.set(commands, mask, self.episodes.episode_step, self.observations.obs,
-                                       self.observations.history)
+            changed = self.command_generator.set(commands, mask)
+            self.observations.show_commands(self.command_generator.commands, changed, self.episodes.episode_step)
 
     def _step_graph_body(self) -> None:
         kin = self.kinematics

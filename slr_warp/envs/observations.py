@@ -83,5 +83,17 @@ class Observations:
             device=self.device,
         )
 
+    def show_commands(self, commands: wp.array, mask: wp.array, episode_step: wp.array) -> None:
+        """Commands set between steps for the worlds in ``mask`` ((N,) int32), seen at once: written
+        into o_t and the newest history row (every row for a world at episode step 0)."""
+        o = self.cfg.observations
+        wp.launch(
+            obs_k.command_block_kernel,
+            dim=self.num_envs,
+            inputs=[commands, mask, episode_step, o.lin_vel_cmd_scale, o.yaw_cmd_scale],
+            outputs=[self.obs, self.history],
+            device=self.device,
+        )
+
     def carried_arrays(self) -> dict[str, wp.array]:
         return {"obs": self.obs, "history": self.history}
