@@ -1,12 +1,12 @@
 """Domain randomisation kernels (paper table A2).
 
-Three groups, each one launch:
+Two groups, each one launch (the actuation drawn at resets, Kp, Kd, motor strength and delay,
+is the PD control's: ``kernels/pd_control.py``):
 
 - model properties per env (trunk and link masses with their inertias, trunk CoM offset, payload,
   friction of every robot shape) from the nominal values, launched when the model is (re)sampled;
   the caller then notifies the solver. ``restitution_kernel`` writes the MuJoCo contact damping
   ratio that stands in for restitution afterwards;
-- actuation per env at reset (Kp, Kd and motor-strength factors per joint, delay in substeps);
 - perturbations on intervals (velocity pushes, external trunk forces).
 
 Random draws come from ``random_streams``: one stream per draw site, call and env, so the same
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .random_streams import SITE_ACTUATION, SITE_FORCE, SITE_MODEL, SITE_PUSH, stream_seed
+from .random_streams import SITE_FORCE, SITE_MODEL, SITE_PUSH, stream_seed
 
 
 @wp.kernel
@@ -142,55 +142,6 @@ def restitution_kernel(
 
 
 @wp.kernel
-def randomize_actuation_kernel(
-    done: wp.array[wp.int32],
-    default_joint_pos: wp.array[float],
-    kp_nominal: float,
-    kd_nominal: float,
-    flags: wp.vec4i,
-    kp_factor: wp.vec2,
-    kd_factor: wp.vec2,
-    strength_factor: wp.vec2,
-    delay_steps: wp.vec2i,
-    seed: int,
-    step_counter: wp.array[int],
-    # outputs
-    kp: wp.array2d[float],
-    kd: wp.array2d[float],
-    motor_strength: wp.array2d[float],
-    delay: wp.array[wp.int32],
-    joint_targets_prev: wp.array2d[float],
-):
-    """Draw Kp, Kd, motor strength (per joint) and the delay [substeps] of reset envs; dim num_envs.
-
-    ``flags`` = (Kp, Kd, strength, delay) switches; switched-off parts get their nominal value.
-    The previous targets of a reset env are its default pose (what a zero action commands).
-    """
-    env = wp.tid()
-    if done[env] == 0:
-        return
-    rng = wp.rand_init(stream_seed(seed, step_counter[0], SITE_ACTUATION), env)
-    for j in range(kp.shape[1]):
-        f_kp = float(1.0)
-        f_kd = float(1.0)
-        f_s = float(1.0)
-        if flags[0] != 0:
-            f_kp = wp.randf(rng, kp_factor[0], kp_factor[1])
-        if flags[1] != 0:
-            f_kd = wp.randf(rng, kd_factor[0], kd_factor[1])
-        if flags[2] != 0:
-            f_s = wp.randf(rng, strength_factor[0], strength_factor[1])
-        kp[env, j] = kp_nominal * f_kp
-        kd[env, j] = kd_nominal * f_kd
-        motor_strength[env, j] = f_s
-        joint_targets_prev[env, j] = default_joint_pos[j]
-    d = int(0)
-    if flags[3] != 0:
-        d = wp.randi(rng, delay_steps[0], delay_steps[1] + 1)
-    delay[env] = d
-
-
-@wp.kernel
 def perturbation_kernel(
     episode_step: wp.array[wp.int32],
     dof_stride: int,
@@ -201,6 +152,7 @@ def perturbation_kernel(
     force_interval: int,
     force_range: wp.vec2,
     force_substeps: int,
+    substeps_per_step: int,
     seed: int,
     step_counter: wp.array[int],
     # outputs
@@ -213,8 +165,9 @@ def perturbation_kernel(
     Every ``push_interval`` policy steps of an episode the base gets a new planar velocity
     uniform in +/- ``push_velocity_xy`` [m/s]. An external force [N, world frame, at the trunk
     CoM], uniform in ``force_range`` per axis, is drawn at the start of an episode and every
-    ``force_interval`` steps; it acts for the next ``force_substeps`` physics substeps (the PD
-    kernel counts ``external_force_left`` down) and is then gone until the next draw.
+    ``force_interval`` steps; it acts for the next ``force_substeps`` physics substeps and is then
+    gone until the next draw: ``external_force_left`` (what is left of them) drops by the
+    ``substeps_per_step`` substeps just simulated before a new draw (the PD kernel reads it).
     """
     env = wp.tid()
     step = episode_step[env]
@@ -222,6 +175,7 @@ def perturbation_kernel(
         rng = wp.rand_init(stream_seed(seed, step_counter[0], SITE_PUSH), env)
         joint_qd[env * dof_stride + 0] = wp.randf(rng, -push_velocity_xy, push_velocity_xy)
         joint_qd[env * dof_stride + 1] = wp.randf(rng, -push_velocity_xy, push_velocity_xy)
+    external_force_left[env] = wp.max(external_force_left[env] - substeps_per_step, 0)
     if force_enabled == 0:
         external_force[env] = wp.vec3(0.0, 0.0, 0.0)
         external_force_left[env] = 0

@@ -57,9 +57,9 @@ def test_pd_torque_with_clipping_matches_numpy():
     wp.launch(
         pd_k.pd_torque_kernel, dim=(N, J),
         inputs=[wp.array(joint_q), wp.array(joint_qd), wp.array(targets), wp.zeros((N, J), dtype=float),
-                wp.zeros(N, dtype=wp.int32), 0, wp.array(force, dtype=wp.vec3)]
+                wp.zeros(N, dtype=wp.int32), 0, wp.array(force, dtype=wp.vec3), left]
         + [wp.array(a, device="cpu") for a in (kp, kd, strength, limit)] + [COORD, 7, DOF, 6],
-        outputs=[joint_f, torques, left], device="cpu",
+        outputs=[joint_f, torques], device="cpu",
     )
     q = joint_q.reshape(N, COORD)[:, 7:]
     qd = joint_qd.reshape(N, DOF)[:, 6:]
@@ -73,7 +73,6 @@ def test_pd_torque_with_clipping_matches_numpy():
     np.testing.assert_allclose(f[[0, 2], :3], force[[0, 2]], rtol=1e-6)
     np.testing.assert_array_equal(f[1, :3], 0.0)
     np.testing.assert_array_equal(f[:, 3:6], 0.0)
-    np.testing.assert_array_equal(left.numpy(), [0, 0, 2])
 
 
 def test_pd_torque_hand_worked():
@@ -90,9 +89,9 @@ def test_pd_torque_hand_worked():
     wp.launch(
         pd_k.pd_torque_kernel, dim=(1, J),
         inputs=[wp.array(joint_q), wp.array(joint_qd), wp.array(targets), wp.zeros((1, J), dtype=float),
-                wp.zeros(1, dtype=wp.int32), 0, wp.zeros(1, dtype=wp.vec3), wp.array(20 * ones),
+                wp.zeros(1, dtype=wp.int32), 0, wp.zeros(1, dtype=wp.vec3), wp.zeros(1, dtype=wp.int32), wp.array(20 * ones),
                 wp.array(0.5 * ones), wp.array(1.2 * ones), wp.array(np.full(J, 100.0, np.float32)), COORD, 7, DOF, 6],
-        outputs=[joint_f, torques, wp.zeros(1, dtype=wp.int32)], device="cpu",
+        outputs=[joint_f, torques], device="cpu",
     )
     assert abs(torques.numpy()[0, 0] - 6.0) < 1e-5
 
@@ -110,10 +109,10 @@ def test_delay_holds_previous_targets_for_delay_substeps():
         wp.launch(
             pd_k.pd_torque_kernel, dim=(n, J),
             inputs=[wp.zeros(n * COORD, dtype=float), wp.zeros(n * DOF, dtype=float), wp.array(new), wp.array(old),
-                    wp.array(delay, dtype=wp.int32), substep, wp.zeros(n, dtype=wp.vec3),
+                    wp.array(delay, dtype=wp.int32), substep, wp.zeros(n, dtype=wp.vec3), wp.zeros(n, dtype=wp.int32),
                     wp.array(np.ones((n, J), np.float32)), wp.zeros((n, J), dtype=float),
                     wp.array(np.ones((n, J), np.float32)), wp.array(np.full(J, 100.0, np.float32)), COORD, 7, DOF, 6],
-            outputs=[wp.zeros(n * DOF, dtype=float), torques, wp.zeros(n, dtype=wp.int32)], device="cpu",
+            outputs=[wp.zeros(n * DOF, dtype=float), torques], device="cpu",
         )
         applied.append(torques.numpy()[:, 0].copy())
     applied = np.array(applied)  # (substep, env)
@@ -133,17 +132,17 @@ def test_external_force_acts_for_its_substeps_then_stops():
         wp.launch(
             pd_k.pd_torque_kernel, dim=(n, J),
             inputs=[wp.zeros(n * COORD, dtype=float), wp.zeros(n * DOF, dtype=float), wp.zeros((n, J), dtype=float),
-                    wp.zeros((n, J), dtype=float), wp.zeros(n, dtype=wp.int32), substep, wp.array(force, dtype=wp.vec3),
+                    wp.zeros((n, J), dtype=float), wp.zeros(n, dtype=wp.int32), substep, wp.array(force, dtype=wp.vec3), left,
                     wp.array(np.ones((n, J), np.float32)), wp.zeros((n, J), dtype=float),
                     wp.array(np.ones((n, J), np.float32)), wp.array(np.full(J, 100.0, np.float32)), COORD, 7, DOF, 6],
-            outputs=[joint_f, wp.zeros((n, J), dtype=float), left], device="cpu",
+            outputs=[joint_f, wp.zeros((n, J), dtype=float)], device="cpu",
         )
         seen.append(joint_f.numpy().reshape(n, DOF)[:, 2].copy())
     seen = np.array(seen)  # (substep, env): the z force
     np.testing.assert_array_equal(seen[:, 0], [30, 0, 0, 0])
     np.testing.assert_array_equal(seen[:, 1], [30, 30, 30, 0])
     np.testing.assert_array_equal(seen[:, 2], [0, 0, 0, 0])
-    np.testing.assert_array_equal(left.numpy(), [0, 0, 0])
+    np.testing.assert_array_equal(left.numpy(), [1, 3, 0])  # read, not counted down (the randomiser does)
 
 
 def test_shift_actions():

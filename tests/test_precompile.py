@@ -41,7 +41,8 @@ def test_writes_an_sm90_cubin_and_ptx_holding_every_kernel_of_the_module(tmp_pat
     ptx = ptxs[0].read_text()
     assert re.search(r"^\.target sm_90\b", ptx, re.M)
     entries = set(re.findall(r"\.entry (\w+)_[0-9a-f]{8}_cuda_kernel_forward\(", ptx))
-    assert entries == {"actions_to_targets_kernel", "pd_torque_kernel", "shift_actions_kernel"}
+    assert entries == {"actions_to_targets_kernel", "pd_torque_kernel", "randomize_actuation_kernel",
+                       "shift_actions_kernel"}
     # laid out as Warp's kernel cache: <module id>/<module id>.{meta,sm90.cubin}
     assert cubins[0].parent.parent == tmp_path
     assert cubins[0].with_name(cubins[0].parent.name + ".meta").exists()

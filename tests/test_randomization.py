@@ -103,7 +103,7 @@ def test_released_preset_draws_the_released_ranges_and_keeps_link_masses_nominal
     assert covers(env.pd_control.kp.numpy().ravel() / go2.KP, 0.9, 1.1)
     assert covers(env.pd_control.kd.numpy().ravel() / go2.KD, 0.9, 1.1)
     assert covers(env.pd_control.motor_strength.numpy().ravel(), 0.9, 1.1)
-    assert np.all(env.randomizer.delay.numpy() == 0)
+    assert np.all(env.pd_control.delay.numpy() == 0)
     r = env.cfg.randomization
     assert not (r.restitution or r.external_force or r.delay) and r.push
 
@@ -131,7 +131,7 @@ def test_actuation_samples_in_range_and_only_reset_envs_resample(env):
     kp = env.pd_control.kp.numpy().copy()
     kd = env.pd_control.kd.numpy().copy()
     strength = env.pd_control.motor_strength.numpy().copy()
-    delay = env.randomizer.delay.numpy().copy()
+    delay = env.pd_control.delay.numpy().copy()
     assert covers(kp.ravel() / go2.KP, *r.kp_factor)
     assert covers(kd.ravel() / go2.KD, *r.kd_factor)
     assert covers(strength.ravel(), *r.motor_strength_factor)
@@ -186,14 +186,15 @@ def test_heavier_payload_stands_lower():
     assert heights[3.0] < heights[0.0] - 0.005
 
 
-def perturb(step, push=1, force=1, counter=0, interval=5, n=64, substeps=2, force_interval=None):
+def perturb(step, push=1, force=1, counter=0, interval=5, n=64, substeps=2, force_interval=None, left=11,
+            substeps_per_step=4):
     joint_qd = wp.zeros(n * 18, dtype=float)
     external = wp.array(np.full((n, 3), 99.0, np.float32), dtype=wp.vec3)
-    left = wp.array(np.full(n, 7, np.int32), dtype=wp.int32)
+    left = wp.array(np.full(n, left, np.int32), dtype=wp.int32)
     wp.launch(dr_k.perturbation_kernel, dim=n,
               inputs=[wp.array(np.full(n, step, np.int32), dtype=wp.int32), 18, push, interval, 1.0, force,
                       interval if force_interval is None else force_interval,
-                      wp.vec2(-30.0, 30.0), substeps, 3, wp.array([counter], dtype=int)],
+                      wp.vec2(-30.0, 30.0), substeps, substeps_per_step, 3, wp.array([counter], dtype=int)],
               outputs=[joint_qd, external, left])
     return joint_qd.numpy().reshape(n, 18), external.numpy(), left.numpy()
 
@@ -226,7 +227,7 @@ def test_pushes_and_forces_only_on_their_interval():
     assert covers(qd[:, :2].ravel(), -1.0, 1.0, frac=0.2) and np.all(qd[:, 2:] == 0)
     assert covers(f.ravel(), -30.0, 30.0, frac=0.2) and np.all(left == 2)  # drawn: acts for 2 substeps
     qd, f, left = perturb(step=6)
-    assert np.all(qd == 0) and np.all(f == 99.0) and np.all(left == 7)  # not due: untouched
+    assert np.all(qd == 0) and np.all(f == 99.0) and np.all(left == 7)  # not due: 11 less the 4 substeps just run
     qd, f, left = perturb(step=0)
     assert np.all(qd == 0) and not np.any(f == 99.0) and np.all(left == 2)  # episode start: drawn, no push
     qd, f, left = perturb(step=5, push=0, force=0)
@@ -234,6 +235,8 @@ def test_pushes_and_forces_only_on_their_interval():
     # each disturbance keeps its own interval: pushes every 5 steps, forces every 3
     qd, f, left = perturb(step=10, force_interval=3)
     assert covers(qd[:, :2].ravel(), -1.0, 1.0, frac=0.2) and np.all(f == 99.0) and np.all(left == 7)
+    _, _, left = perturb(step=6, left=3)
+    assert np.all(left == 0)  # used up within the step just run
     qd, f, left = perturb(step=9, force_interval=3)
     assert np.all(qd == 0) and covers(f.ravel(), -30.0, 30.0, frac=0.2) and np.all(left == 2)
 

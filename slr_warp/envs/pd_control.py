@@ -31,10 +31,11 @@ class PDController:
         joint_targets, joint_targets_prev     (N, 12)  this and the previous policy step's targets [rad]
         joint_torques                         (N, 12)  last substep's clipped torque [N m]
         kp [N m/rad], kd [N m s/rad], motor_strength  (N, 12)  per env and joint (randomised at resets)
+        delay                                 (N,) int32  substeps the previous targets still apply (randomised)
         default_joint_pos [rad], joint_action_scale [rad per unit action], effort_limit [N m]  (12,)
 
     ``actions_t`` is a torch view of ``actions``: the env copies the policy's actions into it.
-    The external force and the delay come from ``randomizer``.
+    The external trunk force comes from ``randomizer``.
     """
 
     def __init__(self, cfg: EnvConfig, layout: RobotLayout, randomizer: DomainRandomizer, device: str):
@@ -50,6 +51,7 @@ class PDController:
         self.kp = wp.full((n, JOINT_COUNT), cfg.kp, dtype=float, device=device)
         self.kd = wp.full((n, JOINT_COUNT), cfg.kd, dtype=float, device=device)
         self.motor_strength = wp.full((n, JOINT_COUNT), 1.0, dtype=float, device=device)
+        self.delay = wp.zeros(n, dtype=wp.int32, device=device)
         zeros = lambda: wp.zeros((n, JOINT_COUNT), dtype=float, device=device)  # noqa: E731
         self.actions = zeros()
         self.actions_prev = zeros()
@@ -82,11 +84,11 @@ class PDController:
             dim=(self.num_envs, JOINT_COUNT),
             inputs=[
                 state.joint_q, state.joint_qd, self.joint_targets, self.joint_targets_prev,
-                r.delay, substep, r.external_force, self.kp, self.kd,
+                self.delay, substep, r.external_force, r.external_force_left, self.kp, self.kd,
                 self.motor_strength, self.effort_limit, lay.coord_stride, kin_k.FREE_JOINT_COORDS, lay.dof_stride,
                 kin_k.FREE_JOINT_DOFS,
             ],
-            outputs=[control.joint_f, self.joint_torques, r.external_force_left],
+            outputs=[control.joint_f, self.joint_torques],
             device=self.device,
         )
 
@@ -105,11 +107,20 @@ class PDController:
         )
 
     def randomize(self, done: wp.array, step_counter: wp.array) -> None:
-        """New gains, motor strength and delay for the worlds in ``done``; their previous targets
-        become the default pose."""
-        self.randomizer.randomize_actuation(
-            done, self.default_joint_pos, step_counter, self.kp, self.kd, self.motor_strength,
-            self.joint_targets_prev,
+        """New gains, motor strength and delay for the worlds in ``done`` (``cfg.randomization``);
+        their previous targets become the default pose."""
+        cfg, r = self.cfg, self.cfg.randomization
+        wp.launch(
+            pd_k.randomize_actuation_kernel,
+            dim=self.num_envs,
+            inputs=[
+                done, self.default_joint_pos, cfg.kp, cfg.kd,
+                wp.vec4i(int(r.kp), int(r.kd), int(r.motor_strength), int(r.delay)),
+                wp.vec2(*r.kp_factor), wp.vec2(*r.kd_factor), wp.vec2(*r.motor_strength_factor),
+                wp.vec2i(*r.delay_steps), cfg.seed, step_counter,
+            ],
+            outputs=[self.kp, self.kd, self.motor_strength, self.delay, self.joint_targets_prev],
+            device=self.device,
         )
 
     def restart(self) -> None:
@@ -120,6 +131,6 @@ class PDController:
     def carried_arrays(self) -> dict[str, wp.array]:
         return {
             "actions": self.actions, "actions_prev": self.actions_prev, "actions_prev2": self.actions_prev2,
-            "kp": self.kp, "kd": self.kd, "motor_strength": self.motor_strength,
+            "kp": self.kp, "kd": self.kd, "motor_strength": self.motor_strength, "delay": self.delay,
             "joint_targets_prev": self.joint_targets_prev,
         }

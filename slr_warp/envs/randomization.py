@@ -14,7 +14,8 @@ from slr_warp.kernels import randomization as dr_k
 
 
 class DomainRandomizer:
-    """Per-env model, actuation and perturbation randomisation.
+    """Per-env model and perturbation randomisation (the actuation drawn at resets is the PD
+    control's, :meth:`PDController.randomize`).
 
     Privileged quantities (what the paper's baselines may observe) are kept per env:
     ``friction`` (N,) [-1 when not randomised: nominal materials], ``restitution`` (N,),
@@ -41,9 +42,8 @@ class DomainRandomizer:
         self.restitution = wp.zeros(n, dtype=float, device=device)
         self.payload = wp.zeros(n, dtype=float, device=device)
         self.com_offset = wp.zeros(n, dtype=wp.vec3, device=device)
-        self.delay = wp.zeros(n, dtype=wp.int32, device=device)
         self.external_force = wp.zeros(n, dtype=wp.vec3, device=device)
-        # physics substeps the current external force still acts for (counted down by the PD kernel)
+        # physics substeps the current external force still acts for, from the next step's start
         self.external_force_left = wp.zeros(n, dtype=wp.int32, device=device)
         self._ground_shapes = np.nonzero(model.shape_world.numpy() < 0)[0]
 
@@ -100,23 +100,6 @@ class DomainRandomizer:
                 device=self.device,
             )
 
-    def randomize_actuation(self, done: wp.array, default_joint_pos: wp.array, step_counter: wp.array,
-                            kp: wp.array, kd: wp.array, motor_strength: wp.array, targets_prev: wp.array) -> None:
-        """Kp, Kd, motor strength and delay for the envs in ``done`` (captured in the step)."""
-        r = self.r
-        wp.launch(
-            dr_k.randomize_actuation_kernel,
-            dim=self.num_envs,
-            inputs=[
-                done, default_joint_pos, self.cfg.kp, self.cfg.kd,
-                wp.vec4i(int(r.kp), int(r.kd), int(r.motor_strength), int(r.delay)),
-                wp.vec2(*r.kp_factor), wp.vec2(*r.kd_factor), wp.vec2(*r.motor_strength_factor),
-                wp.vec2i(*r.delay_steps), self.cfg.seed, step_counter,
-            ],
-            outputs=[kp, kd, motor_strength, self.delay, targets_prev],
-            device=self.device,
-        )
-
     def perturb(self, episode_step: wp.array, joint_qd: wp.array, step_counter: wp.array) -> None:
         """Velocity pushes and external forces on their intervals (captured in the step)."""
         r, dt = self.r, self.cfg.policy_dt
@@ -127,7 +110,7 @@ class DomainRandomizer:
             inputs=[
                 episode_step, self.layout.dof_stride, int(r.push), max(1, math.ceil(r.push_interval_s / dt)),
                 r.push_velocity_xy, int(r.external_force), max(1, round(r.external_force_interval_s / dt)),
-                wp.vec2(*r.external_force_range), force_substeps, self.cfg.seed, step_counter,
+                wp.vec2(*r.external_force_range), force_substeps, self.cfg.decimation, self.cfg.seed, step_counter,
             ],
             outputs=[joint_qd, self.external_force, self.external_force_left],
             device=self.device,
@@ -142,7 +125,7 @@ class DomainRandomizer:
         """The per-env draws and the model properties they changed (the solver's contact damping included)."""
         m = self.model
         return {
-            "delay": self.delay, "external_force": self.external_force,
+            "external_force": self.external_force,
             "external_force_left": self.external_force_left, "friction": self.friction,
             "restitution": self.restitution, "payload": self.payload, "com_offset": self.com_offset,
             "body_mass": m.body_mass, "body_inv_mass": m.body_inv_mass, "body_com": m.body_com,
