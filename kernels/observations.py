@@ -154,12 +154,3 @@ def command_block_kernel(
         obs[env, OBS_COMMANDS + k] = c[k] * scale
         for t in range(first, rows):
             history[env, t, OBS_COMMANDS + k] = c[k] * scale
-
-
-@wp.kernel
-def advance_counter_kernel(
-    # outputs
-    counter: wp.array[int],
-):
-    """Increment a device-side step counter (captured in the step graph)."""
-    counter[0] = counter[0] + 1

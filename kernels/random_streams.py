@@ -35,3 +35,12 @@ def stream_seed(seed: int, counter: int, site: int) -> int:
     h = h * _MUL_COUNTER
     h = h ^ (h >> wp.uint32(13))
     return wp.int32(h)
+
+
+@wp.kernel
+def advance_counter_kernel(
+    # outputs
+    counter: wp.array[int],
+):
+    """Increment the device-side call counter of the streams (captured in the step graph)."""
+    counter[0] = counter[0] + 1

@@ -77,7 +77,7 @@ def test_two_parts_of_the_env_may_not_save_arrays_under_one_name(env):
         def carried_arrays(self):
             return {"kp": env.pd_control.kd}
 
-    twin = types.SimpleNamespace(state_0=env.state_0, solver=env.solver, step_counter=env.step_counter,
+    twin = types.SimpleNamespace(state_0=env.state_0, solver=env.solver,
                                  features=(*env.features, Twin()))
     with pytest.raises(ValueError, match="'kp'"):
         env_state.carried_arrays(twin)

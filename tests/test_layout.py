@@ -76,3 +76,97 @@ def test_no_import_cycle_even_through_imports_inside_functions():
 def test_no_module_over_500_lines():
     long = {name: n for name, path in modules().items() if (n := len(path.read_text().splitlines())) > 500}
     assert not long, long
+
+
+# ----------------------------------------------------------------------------- the env's features
+
+
+def _owned_arrays(feature, features_ids: set[int]) -> set[int]:
+    """Addresses of the Warp arrays ``feature`` holds: its attributes, those of its own helper objects
+    (project classes that are not features themselves) and what it names as carried."""
+    import warp as wp
+
+    found: set[int] = set()
+    seen: set[int] = set()
+
+    def visit(obj, depth):
+        if isinstance(obj, wp.array):
+            found.add(obj.ptr)
+        elif isinstance(obj, (dict, list, tuple)):
+            for item in obj.values() if isinstance(obj, dict) else obj:
+                visit(item, depth)
+        elif depth < 3 and id(obj) not in seen and type(obj).__module__.startswith("slr_warp.") \
+                and (depth == 0 or id(obj) not in features_ids) and hasattr(obj, "__dict__"):
+            seen.add(id(obj))
+            for value in vars(obj).values():
+                visit(value, depth + 1)
+
+    visit(feature, 0)
+    found.update(a.ptr for a in feature.carried_arrays().values())
+    return found
+
+
+# kernel modules (slr_warp.kernels.<name>) a host module may launch besides its namesake
+OTHER_KERNELS = {"terrain": {"curriculum", "terrain_height"}, "command_curriculum": {"commands"}}
+
+
+def test_each_feature_launches_its_own_kernels_on_its_own_buffers(monkeypatch):
+    """Every kernel launch of this project's env code, recorded while an env is built, stepped, reset,
+    saved and restored: the feature that launches it (the innermost method of one of ``env.features``
+    on the call stack) writes only arrays that feature holds, or the physics' (not a feature's); a
+    launch from the env itself writes no feature's array; and a host class in ``envs/X.py`` launches
+    the kernels of ``kernels/X.py``."""
+    import dataclasses
+    import sys
+
+    import torch
+    import warp as wp
+
+    from slr_warp.envs.factory import make_env
+    from slr_warp.runners.config import train_config
+
+    launches = []
+    real_launch = wp.launch
+
+    def recording_launch(kernel, dim, inputs=(), outputs=(), *args, **kwargs):
+        frame, callers = sys._getframe(1), []
+        while frame is not None:
+            owner = frame.f_locals.get("self")
+            if owner is not None:
+                callers.append(owner)
+            frame = frame.f_back
+        launches.append((kernel, [a for a in outputs if isinstance(a, wp.array)], callers))
+        return real_launch(kernel, dim, inputs, outputs, *args, **kwargs)
+
+    monkeypatch.setattr(wp, "launch", recording_launch)
+    cfg = train_config("slr", num_envs=2, seed=1, terrain="rough")  # randomisation on, terrain curriculum
+    cfg.env = dataclasses.replace(cfg.env, use_cuda_graph=False, height_scan=True, episode_length_s=0.1)
+    env = make_env(cfg, "cpu")
+    for _ in range(3):
+        env.step(torch.zeros(2, 12))
+    env.set_commands(torch.ones(2, 3))
+    env.reset(torch.tensor([True, False]))
+    env.spread_episode_steps()
+    env.randomize_model()
+    env.load_state_dict(env.state_dict())
+
+    features = {id(f): f for f in env.features}
+    owned = {id(f): _owned_arrays(f, set(features)) for f in env.features}
+    by_any = set().union(*owned.values())
+    problems = set()
+    for kernel, outputs, callers in launches:
+        feature = next((c for c in callers if id(c) in features), None)
+        host = next((c for c in callers if type(c).__module__.startswith("slr_warp.envs.")), None)
+        name = getattr(kernel, "key", str(kernel))
+        module = getattr(getattr(kernel, "module", None), "name", "")
+        ours = module.startswith("slr_warp.kernels.")
+        for out in outputs:  # the solver's own launches (building it, stepping) may write the model's arrays
+            if out.ptr in by_any and (out.ptr not in owned[id(feature)] if feature is not None else ours):
+                writer = type(feature or host).__name__
+                holders = [type(f).__name__ for i, f in features.items() if out.ptr in owned[i]]
+                problems.add(f"{writer} launches {name} on an array of {holders}")
+        if ours and host is not None:
+            here = type(host).__module__.rpartition(".")[2]
+            if module.rpartition(".")[2] not in {here} | OTHER_KERNELS.get(here, set()):
+                problems.add(f"{type(host).__name__} (envs/{here}.py) launches {name} of {module}")
+    assert not problems, "\n".join(sorted(problems))

@@ -8,6 +8,7 @@ from slr_warp.envs.config import EnvConfig
 from slr_warp.envs.observations import observation_scales
 from slr_warp.kernels import kinematics as kin_k
 from slr_warp.kernels import observations as obs_k
+from slr_warp.kernels import random_streams as rs_k
 
 N, H, D, COORD, DOF = 4, 10, 45, 19, 18
 
@@ -205,5 +206,5 @@ def test_commands_set_between_steps_reach_o_t_and_the_newest_history_row_or_ever
 def test_step_counter_advances_by_one_per_launch():
     counter = wp.array([41], dtype=int, device="cpu")
     for _ in range(3):
-        wp.launch(obs_k.advance_counter_kernel, dim=1, outputs=[counter], device="cpu")
+        wp.launch(rs_k.advance_counter_kernel, dim=1, outputs=[counter], device="cpu")
     assert counter.numpy()[0] == 44

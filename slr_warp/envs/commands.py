@@ -7,10 +7,11 @@ import warp as wp
 
 from slr_warp.envs.command_curriculum import CommandCurriculum
 from slr_warp.envs.config import EnvConfig
+from slr_warp.envs.feature import Feature
 from slr_warp.kernels import commands as cmd_k
 
 
-class CommandGenerator:
+class CommandGenerator(Feature):
     """Per-env commands (vx [m/s], vy [m/s], yaw rate [rad/s]) in the base frame: resampled on a
     timer, steered by the heading controller, widened by the command curriculum, or set from outside.
 

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import warp as wp
 
+from slr_warp.envs.feature import Feature
 from slr_warp.envs.scene import RobotLayout, geom_classes
 from slr_warp.kernels import contacts as contact_k
 
 
-class ContactFlags:
+class ContactFlags(Feature):
     """Which worlds touch something with the trunk or a foot, from the solver's contacts.
 
     Arrays: ``geom_class`` (ngeom,) int32 (see ``kernels/contacts.py``), ``trunk_contact`` (N,) int32,

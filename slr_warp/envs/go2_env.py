@@ -6,7 +6,8 @@ torque kernel, then base state, terminations, rewards, resets, commands and obse
 ``use_cuda_graph`` the whole step is captured once and replayed (on CPU as well as CUDA).
 
 Each feature owns its buffers and launches (``slr_warp/envs/<feature>.py``, kernels in
-``kernels/<feature>.py``); this class builds them, wires their inputs and fixes the step order.
+``kernels/<feature>.py``) and writes only its own buffers; this class builds them, wires their
+inputs, fixes the step order and asks them (:class:`~slr_warp.envs.feature.Feature`) to act.
 """
 
 from __future__ import annotations
@@ -28,12 +29,12 @@ from slr_warp.envs.kinematics import Kinematics
 from slr_warp.envs.observations import OBS_DIM, Observations
 from slr_warp.envs.pd_control import JOINT_COUNT, PDController
 from slr_warp.envs.privileged import PrivilegedObservations
+from slr_warp.envs.random_streams import StepCounter
 from slr_warp.envs.randomization import DomainRandomizer
 from slr_warp.envs.resets import Episodes
 from slr_warp.envs.rewards import RewardComputer
 from slr_warp.envs.scene import build_scene, geom_foot_ids
 from slr_warp.envs.terrain import HeightGrid
-from slr_warp.kernels import observations as obs_k
 
 ACTION_DIM = JOINT_COUNT
 
@@ -72,6 +73,7 @@ class Go2Env:
     projected_gravity = _view("kinematics", "projected_gravity", "(N,) wp.vec3 gravity direction, base frame")
     privileged_t = _view("privileged_observations", "privileged_t", "(N, 10) e_t")
     height_scan_t = _view("privileged_observations", "height_scan_t", "(N, points) height scan, or None")
+    step_counter = _view("random_streams", "step_counter", "(1,) int policy steps and resets so far")
 
     def __init__(self, cfg: EnvConfig, device: str = "cpu", terrain=None):
         validate(cfg)
@@ -143,15 +145,15 @@ class Go2Env:
                              actions_prev=pd.actions_prev, actions_prev2=pd.actions_prev2,
                              joint_torque=pd.joint_torques)
         self.reward_computer = RewardComputer(cfg.rewards, n, reward_inputs, dt_policy=cfg.policy_dt, device=d)
-        # policy steps and resets so far: every random draw is keyed by it
-        self.step_counter = wp.zeros(1, dtype=int, device=d)
+        self.random_streams = StepCounter(d)  # every random draw is keyed by it
 
     @property
     def features(self) -> tuple:
-        """The parts that own buffers; each names the arrays that carry from step to step
-        (``carried_arrays()``), which with the physics state make the env's saved state."""
-        parts = (self.pd_control, self.kinematics, self.contacts, self.privileged_observations, self.episodes,
-                 self.command_generator, self.observations, self.reward_computer, self.randomizer)
+        """The parts that own buffers (each a :class:`~slr_warp.envs.feature.Feature`): their carried
+        arrays with the physics state make the env's saved state; the env restarts them after its
+        warm-up step and tells them when a saved state was loaded."""
+        parts = (self.random_streams, self.pd_control, self.kinematics, self.contacts, self.privileged_observations,
+                 self.episodes, self.command_generator, self.observations, self.reward_computer, self.randomizer)
         return parts if self.terrain is None else (*parts, self.terrain)
 
     # ------------------------------------------------------------------ stepping
@@ -213,7 +215,7 @@ class Go2Env:
             kin.base_ang_vel_b, kin.projected_gravity, self.command_generator.commands, self.state_0,
             self.pd_control.default_joint_pos, self.pd_control.actions_prev, self.step_counter, done, only_reset,
         )
-        wp.launch(obs_k.advance_counter_kernel, dim=1, outputs=[self.step_counter])
+        self.random_streams.advance()
 
     def set_commands(self, commands: torch.Tensor, mask: torch.Tensor | None = None) -> None:
         """Set (vx, vy, yaw rate) of the envs in ``mask`` (all when None) now, between steps.
@@ -251,10 +253,8 @@ class Go2Env:
         """
         self.reset()
         self._step_graph_body()
-        for part in (self.pd_control, self.kinematics, self.command_generator, self.episodes, self.reward_computer,
-                     self.randomizer):
-            part.restart()
-        self.step_counter.zero_()
+        for feature in self.features:
+            feature.restart()
         self.solver.reset(self.state_0, flags=0)
         self.reset()
 
@@ -301,7 +301,7 @@ class Go2Env:
             self._reset_done(shift_actions=False, curriculum=False)
             self._refresh_reset_worlds()
             self._observe(only_reset=True)
-            self.episodes.done.zero_()
+            self.episodes.unmark()
         return self.obs_t, self.history_t
 
     def spread_episode_steps(self) -> None:

@@ -7,6 +7,7 @@ import torch
 import warp as wp
 
 import newton
+from slr_warp.envs.feature import Feature
 from slr_warp.envs.scene import RobotLayout
 from slr_warp.envs.terrain import HeightGrid
 from slr_warp.kernels import kinematics as kin_k
@@ -16,7 +17,7 @@ JOINT_COUNT = go2.NUM_JOINTS
 FOOT_COUNT = 4
 
 
-class Kinematics:
+class Kinematics(Feature):
     """What the observation, rewards, terminations and privileged state read about each robot.
 
     Arrays (N envs; feet FL FR RL RR; b: base frame, w: world frame):

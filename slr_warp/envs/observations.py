@@ -8,6 +8,7 @@ import torch
 import warp as wp
 
 from slr_warp.envs.config import EnvConfig
+from slr_warp.envs.feature import Feature
 from slr_warp.envs.scene import RobotLayout
 from slr_warp.kernels import observations as obs_k
 
@@ -33,7 +34,7 @@ def observation_scales(cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     return scales, noise
 
 
-class Observations:
+class Observations(Feature):
     """o_t and the H most recent observations, oldest first (layout: ``kernels/observations.py``).
 
     Arrays (N envs, float32):

@@ -7,6 +7,7 @@ import torch
 import warp as wp
 
 from slr_warp.envs.config import EnvConfig
+from slr_warp.envs.feature import Feature
 from slr_warp.envs.randomization import DomainRandomizer
 from slr_warp.envs.scene import RobotLayout
 from slr_warp.kernels import kinematics as kin_k
@@ -23,7 +24,7 @@ def joint_action_scales(cfg: EnvConfig) -> np.ndarray:
     return np.where(hip, cfg.action_scale * cfg.hip_action_scale, cfg.action_scale).astype(np.float32)
 
 
-class PDController:
+class PDController(Feature):
     """The policy's actions, their history, and the PD loop that turns them into joint torques.
 
     Arrays (N envs, 12 actuated joints in tree order, float32 unless noted):

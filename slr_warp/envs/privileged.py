@@ -6,6 +6,7 @@ from __future__ import annotations
 import torch
 import warp as wp
 
+from slr_warp.envs.feature import Feature
 from slr_warp.envs.randomization import DomainRandomizer
 from slr_warp.envs.scene import RobotLayout
 from slr_warp.envs.terrain import HeightGrid, HeightScan
@@ -15,7 +16,7 @@ from slr_warp.robots import go2
 PRIVILEGED_DIM = priv_k.PRIVILEGED_DIM
 
 
-class PrivilegedObservations:
+class PrivilegedObservations(Feature):
     """e_t (layout: ``kernels/privileged.py``) and, with ``height_scan``, the terrain around each base.
 
     Arrays (N envs): ``privileged`` (N, 10) float32 (``privileged_t``: torch view), ``foot_height``

@@ -9,11 +9,12 @@ import warp as wp
 
 import newton
 from slr_warp.envs.config import EnvConfig
+from slr_warp.envs.feature import Feature
 from slr_warp.envs.scene import RobotLayout
 from slr_warp.kernels import randomization as dr_k
 
 
-class DomainRandomizer:
+class DomainRandomizer(Feature):
     """Per-env model and perturbation randomisation (the actuation drawn at resets is the PD
     control's, :meth:`PDController.randomize`).
 
@@ -120,6 +121,16 @@ class DomainRandomizer:
         """Clear the external force (as before the first step)."""
         self.external_force.zero_()
         self.external_force_left.zero_()
+
+    def after_load(self) -> None:
+        """Hand the restored model properties to the solver. The solver rewrites the contact damping
+        (restitution) from the materials then, so the restored one is put back after that."""
+        solref = self.solver.mjw_model.geom_solref
+        restored = wp.clone(solref)
+        self.solver.notify_model_changed(
+            newton.ModelFlags.BODY_INERTIAL_PROPERTIES | newton.ModelFlags.SHAPE_PROPERTIES
+        )
+        wp.copy(solref, restored)
 
     def carried_arrays(self) -> dict[str, wp.array]:
         """The per-env draws and the model properties they changed (the solver's contact damping included)."""

@@ -8,12 +8,13 @@ import torch
 import warp as wp
 
 from slr_warp.envs.config import EnvConfig
+from slr_warp.envs.feature import Feature
 from slr_warp.envs.scene import RobotLayout
 from slr_warp.kernels import resets as reset_k
 from slr_warp.kernels.resets import END_REASONS
 
 
-class Episodes:
+class Episodes(Feature):
     """Each world's episode: its step count, why and when it ends, and its fresh start.
 
     Arrays (N envs, int32 unless noted; torch views ``<name>_t``):
@@ -98,6 +99,10 @@ class Episodes:
         if m.shape != self.done_t.shape:
             raise ValueError(f"mask must have shape {tuple(self.done_t.shape)}, got {tuple(m.shape)}")
         self.done_t.copy_(m)
+
+    def unmark(self) -> None:
+        """Clear ``done`` after a reset between steps: no world has ended when the next step starts."""
+        self.done.zero_()
 
     def spread_episode_steps(self) -> None:
         """Every world to a uniform draw of its episode step in [0, max_episode_steps), seeded by the env's seed."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 import warp as wp
 
 from slr_warp.envs.config import RewardConfig
+from slr_warp.envs.feature import Feature
 from slr_warp.kernels import rewards as rk
 from slr_warp.kernels.reward_terms import REWARD_TERMS
 from slr_warp.kernels.rewards import RewardInputs
@@ -14,7 +15,7 @@ from slr_warp.kernels.rewards import RewardInputs
 __all__ = ["RewardComputer"]
 
 
-class RewardComputer:
+class RewardComputer(Feature):
     """Reward buffers allocated once and one fused launch per policy step.
 
     ``inputs`` names the arrays the terms read (every array field of

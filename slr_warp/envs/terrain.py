@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
+from slr_warp.envs.feature import Feature
 from slr_warp.kernels.curriculum import curriculum_init_kernel, curriculum_update_kernel, mean_level_kernel
 from slr_warp.kernels.terrain_height import SCAN_X, SCAN_Y, height_scan_kernel
 from slr_warp.terrains.generator import Terrain
@@ -170,7 +171,7 @@ class TerrainCurriculum:
 
 
 
-class HeightfieldTerrain:
+class HeightfieldTerrain(Feature):
     """A generated (or loaded) :class:`Terrain` as the env's ground.
 
     The grid becomes one global ``newton.Heightfield`` shared by every world; envs spawn at the
@@ -214,6 +215,10 @@ class HeightfieldTerrain:
     def mean_level(self) -> float:
         """Mean terrain level over envs (host sync)."""
         return float(self.curriculum.mean_level.numpy()[0])
+
+    def restart(self) -> None:
+        """The start levels and random streams again (the warm-up step may have moved an env)."""
+        self.curriculum.reset_all()
 
     def carried_arrays(self) -> dict[str, wp.array]:
         """The curriculum's levels, random streams and mean level (the spawn origins are the env's)."""
