@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import warp as wp
 
-TRUNK_CLASS = 4
+from slr_warp.robots.go2 import FOOT_COUNT
+
+TRUNK_CLASS = FOOT_COUNT
+"""The class after the feet' 0 .. FOOT_COUNT - 1."""
 
 
 @wp.kernel

@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import warp as wp
 
+from slr_warp.robots.go2 import JOINT_COUNT
+
 from .kinematics import FREE_JOINT_COORDS, FREE_JOINT_DOFS
 from .random_streams import SITE_OBS_NOISE, stream_seed
 
-JOINT_COUNT = 12
 OBS_TERMS: tuple[tuple[str, int], ...] = (
     ("base_ang_vel", 3),
     ("projected_gravity", 3),

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import warp as wp
 
+from slr_warp.robots.go2 import FOOT_COUNT
+
 from .terrain_height import terrain_height_at
 
-PRIVILEGED_DIM = 10
+PRIVILEGED_DIM = 2 + 2 * FOOT_COUNT
 
 
 @wp.kernel
@@ -46,11 +48,11 @@ def privileged_kernel(
         mu = nominal_friction
     privileged[env, 0] = mu
     privileged[env, 1] = restitution[env]
-    for f in range(4):
+    for f in range(FOOT_COUNT):
         p = foot_pos_w[env, f]
         ground = terrain_height_at(heights, origin_x, origin_y, inv_scale, p[0], p[1])
         h = p[2] - foot_radius - ground
         contact = foot_contact[env, f]
         foot_height[env, f] = h
         privileged[env, 2 + f] = h
-        privileged[env, 6 + f] = float(contact)
+        privileged[env, 2 + FOOT_COUNT + f] = float(contact)

@@ -222,7 +222,7 @@ def policy_metadata(module: DeployablePolicy, env_cfg: EnvConfig) -> dict[str, A
             and module.action_filter == env_cfg.action_filter):
         raise ValueError("the module's joint_action_scale / action_filter differ from env_cfg's: build it with "
                          "DeployablePolicy.from_env_config(policy, env_cfg)")
-    joint_count = go2.NUM_JOINTS
+    joint_count = go2.JOINT_COUNT
     return {
         "format_version": 2,
         "method": module.method,

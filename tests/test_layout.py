@@ -45,11 +45,12 @@ def imports(name: str, path: Path, known: set[str], module_level_only: bool) -> 
 
 
 def test_kernels_and_terrains_import_nothing_from_the_env_or_the_learning_code():
+    """They may read the robot's constants (``slr_warp.robots``), nothing else of the package."""
     mods = modules()
     for name, path in mods.items():
         if name.startswith(("slr_warp.kernels", "slr_warp.terrains")) and not name.endswith(".cli"):
             bad = {m for m in imports(name, path, set(mods), module_level_only=False)
-                   if not m.startswith(("slr_warp.kernels", "slr_warp.terrains"))}
+                   if not m.startswith(("slr_warp.kernels", "slr_warp.terrains", "slr_warp.robots"))}
             assert not bad, f"{name} imports {sorted(bad)}"
 
 

@@ -7,6 +7,7 @@ import warp as wp
 from slr_warp.envs.feature import Feature
 from slr_warp.envs.scene import RobotLayout, geom_classes
 from slr_warp.kernels import contacts as contact_k
+from slr_warp.robots import go2
 
 
 class ContactFlags(Feature):
@@ -20,7 +21,7 @@ class ContactFlags(Feature):
         self.solver = solver
         self.device = device
         self.trunk_contact = wp.zeros(num_envs, dtype=wp.int32, device=device)
-        self.foot_contact = wp.zeros((num_envs, 4), dtype=wp.int32, device=device)
+        self.foot_contact = wp.zeros((num_envs, go2.FOOT_COUNT), dtype=wp.int32, device=device)
         self.geom_class = geom_classes(solver, layout, device)
 
     def update(self) -> None:

@@ -27,7 +27,7 @@ from slr_warp.envs.device import resolve_device, share_stream_with_torch
 from slr_warp.envs.foot_contact import FootSurfaceContact
 from slr_warp.envs.kinematics import Kinematics
 from slr_warp.envs.observations import OBS_DIM, Observations
-from slr_warp.envs.pd_control import JOINT_COUNT, PDController
+from slr_warp.envs.pd_control import PDController
 from slr_warp.envs.privileged import PrivilegedObservations
 from slr_warp.envs.random_streams import StepCounter
 from slr_warp.envs.randomization import DomainRandomizer
@@ -35,8 +35,9 @@ from slr_warp.envs.resets import Episodes
 from slr_warp.envs.rewards import RewardComputer
 from slr_warp.envs.scene import build_scene, geom_foot_ids
 from slr_warp.envs.terrain import HeightGrid
+from slr_warp.robots import go2
 
-ACTION_DIM = JOINT_COUNT
+ACTION_DIM = go2.JOINT_COUNT
 
 
 def _view(feature: str, name: str, doc: str) -> property:

@@ -13,9 +13,6 @@ from slr_warp.envs.terrain import HeightGrid
 from slr_warp.kernels import kinematics as kin_k
 from slr_warp.robots import go2
 
-JOINT_COUNT = go2.NUM_JOINTS
-FOOT_COUNT = 4
-
 
 class Kinematics(Feature):
     """What the observation, rewards, terminations and privileged state read about each robot.
@@ -45,13 +42,13 @@ class Kinematics(Feature):
         self.base_lin_vel_b = zeros(n, wp.vec3)
         self.base_ang_vel_b = zeros(n, wp.vec3)
         self.projected_gravity = zeros(n, wp.vec3)
-        self.joint_pos = zeros((n, JOINT_COUNT))
-        self.joint_vel = zeros((n, JOINT_COUNT))
-        self.joint_vel_prev = zeros((n, JOINT_COUNT))
+        self.joint_pos = zeros((n, go2.JOINT_COUNT))
+        self.joint_vel = zeros((n, go2.JOINT_COUNT))
+        self.joint_vel_prev = zeros((n, go2.JOINT_COUNT))
         self.foot_bodies = wp.array(layout.foot_bodies, dtype=int, device=device)
-        self.foot_pos_w = zeros((n, FOOT_COUNT), wp.vec3)
-        self.foot_pos_b = zeros((n, FOOT_COUNT), wp.vec3)
-        self.foot_vel_b = zeros((n, FOOT_COUNT), wp.vec3)
+        self.foot_pos_w = zeros((n, go2.FOOT_COUNT), wp.vec3)
+        self.foot_pos_b = zeros((n, go2.FOOT_COUNT), wp.vec3)
+        self.foot_vel_b = zeros((n, go2.FOOT_COUNT), wp.vec3)
         self.base_height = zeros(n)
         t = wp.to_torch
         self.base_pos_t: torch.Tensor = t(self.base_pos)
@@ -75,14 +72,14 @@ class Kinematics(Feature):
         )
         wp.launch(
             kin_k.joint_state_kernel,
-            dim=(self.num_envs, JOINT_COUNT),
+            dim=(self.num_envs, go2.JOINT_COUNT),
             inputs=[state.joint_q, state.joint_qd, lay.coord_stride, lay.dof_stride],
             outputs=[self.joint_pos, self.joint_vel],
             device=self.device,
         )
         wp.launch(
             kin_k.foot_state_kernel,
-            dim=(self.num_envs, FOOT_COUNT),
+            dim=(self.num_envs, go2.FOOT_COUNT),
             inputs=[
                 state.body_q, state.body_qd, self.model.body_com, self.foot_bodies,
                 lay.body_stride, lay.base_body, wp.vec3(*go2.FOOT_OFFSET),

@@ -14,8 +14,6 @@ from slr_warp.kernels import kinematics as kin_k
 from slr_warp.kernels import pd_control as pd_k
 from slr_warp.robots import go2
 
-JOINT_COUNT = go2.NUM_JOINTS
-
 
 def joint_action_scales(cfg: EnvConfig) -> np.ndarray:
     """(12,) rad per unit action, tree order: ``action_scale``, times ``hip_action_scale`` on the
@@ -49,11 +47,11 @@ class PDController(Feature):
         self.default_joint_pos = wp.array(go2.DEFAULT_JOINT_POS, dtype=float, device=device)
         self.joint_action_scale = wp.array(joint_action_scales(cfg), dtype=float, device=device)
         self.effort_limit = wp.array(go2.EFFORT_LIMIT, dtype=float, device=device)
-        self.kp = wp.full((n, JOINT_COUNT), cfg.kp, dtype=float, device=device)
-        self.kd = wp.full((n, JOINT_COUNT), cfg.kd, dtype=float, device=device)
-        self.motor_strength = wp.full((n, JOINT_COUNT), 1.0, dtype=float, device=device)
+        self.kp = wp.full((n, go2.JOINT_COUNT), cfg.kp, dtype=float, device=device)
+        self.kd = wp.full((n, go2.JOINT_COUNT), cfg.kd, dtype=float, device=device)
+        self.motor_strength = wp.full((n, go2.JOINT_COUNT), 1.0, dtype=float, device=device)
         self.delay = wp.zeros(n, dtype=wp.int32, device=device)
-        zeros = lambda: wp.zeros((n, JOINT_COUNT), dtype=float, device=device)  # noqa: E731
+        zeros = lambda: wp.zeros((n, go2.JOINT_COUNT), dtype=float, device=device)  # noqa: E731
         self.actions = zeros()
         self.actions_prev = zeros()
         self.actions_prev2 = zeros()
@@ -67,7 +65,7 @@ class PDController(Feature):
         cfg = self.cfg
         wp.launch(
             pd_k.actions_to_targets_kernel,
-            dim=(self.num_envs, JOINT_COUNT),
+            dim=(self.num_envs, go2.JOINT_COUNT),
             inputs=[
                 self.actions, self.actions_prev, self.default_joint_pos, self.joint_action_scale,
                 cfg.action_clip, cfg.action_filter,
@@ -82,7 +80,7 @@ class PDController(Feature):
         lay, r = self.layout, self.randomizer
         wp.launch(
             pd_k.pd_torque_kernel,
-            dim=(self.num_envs, JOINT_COUNT),
+            dim=(self.num_envs, go2.JOINT_COUNT),
             inputs=[
                 state.joint_q, state.joint_qd, self.joint_targets, self.joint_targets_prev,
                 self.delay, substep, r.external_force, r.external_force_left, self.kp, self.kd,
@@ -101,7 +99,7 @@ class PDController(Feature):
         """Zero the action history of the worlds in ``done``; with ``shift`` move the others' on by one step."""
         wp.launch(
             pd_k.shift_actions_kernel,
-            dim=(self.num_envs, JOINT_COUNT),
+            dim=(self.num_envs, go2.JOINT_COUNT),
             inputs=[self.actions, done, int(shift)],
             outputs=[self.actions_prev, self.actions_prev2],
             device=self.device,

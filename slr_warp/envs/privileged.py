@@ -31,7 +31,7 @@ class PrivilegedObservations(Feature):
         self.height_grid = height_grid
         self.randomizer = randomizer
         self.device = device
-        self.foot_height = wp.zeros((num_envs, 4), dtype=float, device=device)
+        self.foot_height = wp.zeros((num_envs, go2.FOOT_COUNT), dtype=float, device=device)
         self.privileged = wp.zeros((num_envs, PRIVILEGED_DIM), dtype=float, device=device)
         self.height_scan = None
         if height_scan:

@@ -61,7 +61,7 @@ def build_robot_builder(spawn_height: float = go2.SPAWN_HEIGHT, non_colliding=()
     # The free joint comes first; the 12 hinges follow in tree order.
     robot.joint_q[:3] = [0.0, 0.0, spawn_height]
     robot.joint_q[3:7] = [0.0, 0.0, 0.0, 1.0]
-    robot.joint_q[7 : 7 + go2.NUM_JOINTS] = [float(v) for v in go2.DEFAULT_JOINT_POS]
+    robot.joint_q[7 : 7 + go2.JOINT_COUNT] = [float(v) for v in go2.DEFAULT_JOINT_POS]
     return robot, layout
 
 

@@ -15,7 +15,8 @@ from slr_warp.paths import GO2_MJCF
 
 __all__ = [
     "MJCF_PATH", "LEGS", "JOINT_NAMES", "HIP_NAMES", "THIGH_NAMES", "CALF_NAMES",
-    "FOOT_NAMES", "LEG_GEOM_GROUPS", "leg_geoms", "BASE_NAME", "BASE_COLLISION_NAME", "NUM_JOINTS", "DEFAULT_JOINT_POS",
+    "FOOT_NAMES", "LEG_GEOM_GROUPS", "leg_geoms", "BASE_NAME", "BASE_COLLISION_NAME", "JOINT_COUNT", "FOOT_COUNT",
+    "DEFAULT_JOINT_POS",
     "JOINT_LOWER", "JOINT_UPPER", "EFFORT_LIMIT", "VELOCITY_LIMIT", "ARMATURE",
     "JOINT_DAMPING", "KP", "KD", "ACTION_SCALE", "STANDING_HEIGHT", "SPAWN_HEIGHT",
     "TOTAL_MASS", "FOOT_RADIUS", "FOOT_OFFSET", "FOOT_FRICTION", "BODY_FRICTION",
@@ -45,7 +46,8 @@ JOINT_NAMES: tuple[str, ...] = tuple(
 """The 12 actuated hinge joints in tree order. Newton prefixes its labels with the body
 path (e.g. ``go2/worldbody/base/FL_hip/FL_hip_joint``): match on the last ``/`` part."""
 
-NUM_JOINTS = len(JOINT_NAMES)
+JOINT_COUNT = len(JOINT_NAMES)
+"""12: the actuated joints, also the size of an action."""
 
 BASE_NAME = "base"
 """Floating base body (Newton body 0 of each robot; Newton names its free joint
@@ -61,6 +63,9 @@ CALF_NAMES: tuple[str, ...] = tuple(f"{leg}_calf" for leg in LEGS)
 
 FOOT_NAMES: tuple[str, ...] = tuple(f"{leg}_foot" for leg in LEGS)
 """Foot sphere *geom* names (shapes on the calf bodies; there is no foot body)."""
+
+FOOT_COUNT = len(FOOT_NAMES)
+"""4: the feet, in leg order."""
 
 LEG_GEOM_GROUPS: dict[str, tuple[str, ...]] = {
     "hips": tuple(f"{leg}_hip_cyl" for leg in LEGS),
