@@ -12,7 +12,8 @@ Velocities of the base are in the base (body) frame, as legged_gym uses ``base_l
 
 Adding a term: write ``reward_<name>(s: RewardInputs, env: int) -> float`` here and add its row
 to ``TERMS`` in ``kernels/reward_terms.py``; it is then evaluated, configurable as ``env.rewards.<name>`` and logged as
-``episode/rew_<name>``.
+``episode/rew_<name>``. The row's parameters (``RewardParam``) and state (``TermState``) become
+fields of :class:`RewardInputs` (``s.<name>``) and its parameters fields of the reward config.
 """
 
 from __future__ import annotations
@@ -21,12 +22,13 @@ from typing import Any
 
 import warp as wp
 
-from .reward_terms import REWARD_TERMS, TERMS, RewardTerm
+from .reward_terms import TERMS, RewardTerm, table_params
 
 
-@wp.struct
 class RewardInputs:
-    """What the terms read for N envs, J joints, F feet (arrays allocated once by the env)."""
+    """What the terms read for N envs, J joints, F feet: the env's arrays (allocated once by the
+    env) and step constants below, then one float per table parameter and one array per term state
+    (``reward_terms.py``)."""
 
     base_lin_vel_b: wp.array(dtype=wp.vec3)  # (N,) [m/s]
     base_ang_vel_b: wp.array(dtype=wp.vec3)  # (N,) [rad/s]
@@ -41,10 +43,28 @@ class RewardInputs:
     actions_prev2: wp.array2d(dtype=float)  # (N, J) a_{t-2}
     foot_pos_b: wp.array2d(dtype=wp.vec3)  # (N, F) [m]
     foot_vel_b: wp.array2d(dtype=wp.vec3)  # (N, F) [m/s]
+    foot_contact: wp.array2d(dtype=wp.int32)  # (N, F) 1 touching the ground, else 0
     joint_acc_dt: float  # [s] between joint_vel_prev and joint_vel
-    tracking_sigma: float  # shaping scale of both tracking terms
-    base_height_target: float  # [m]
-    foot_clearance_target: float  # [m], foot z in the base frame
+    policy_dt: float  # [s] one policy step
+
+
+INPUTS: tuple[str, ...] = tuple(RewardInputs.__annotations__)
+"""The fields the env (and the reward computer's step constants) fill."""
+STATE_DTYPES = {"float32": wp.float32, "int32": wp.int32}
+
+
+def _add_table_fields(cls: type, terms: tuple[RewardTerm, ...]) -> type:
+    """``cls`` with one float field per parameter of ``terms`` and one 2-D array per term state."""
+    fields = cls.__annotations__
+    for param in table_params(terms):
+        fields[param.name] = float
+    for term in terms:
+        for state in term.state:
+            fields[state.name] = wp.array2d(dtype=STATE_DTYPES[state.dtype])
+    return cls
+
+
+RewardInputs = wp.struct(_add_table_fields(RewardInputs, TERMS))
 
 
 # ----------------------------------------------------------------------------- terms
@@ -154,6 +174,34 @@ def reward_orientation(s: RewardInputs, env: int) -> float:
     return g[0] * g[0] + g[1] * g[1]
 
 
+@wp.func
+def reward_feet_air_time(s: RewardInputs, env: int) -> float:
+    """legged_gym's feet air time: sum over the feet that touch down of (t_air - air_time_target)
+    [s], t_air the time since the foot last touched (this step included); 0 while the planar
+    command is no faster than ``air_time_min_command``.
+
+    A foot touches down when it had air time and touches now or touched at the last step
+    (legged_gym's filter of a contact lost for one step). Keeps each foot's air time [s] and
+    last contact flag in ``s.air_time`` and ``s.last_foot_contact``.
+    """
+    total = float(0.0)
+    for f in range(s.foot_contact.shape[1]):
+        contact = s.foot_contact[env, f]
+        touching = contact != 0 or s.last_foot_contact[env, f] != 0
+        s.last_foot_contact[env, f] = contact
+        before = s.air_time[env, f]
+        air = before + s.policy_dt
+        if touching:
+            if before > 0.0:
+                total += air - s.air_time_target
+            air = 0.0
+        s.air_time[env, f] = air
+    command = s.commands[env]
+    if wp.sqrt(command[0] * command[0] + command[1] * command[1]) <= s.air_time_min_command:
+        total = 0.0
+    return total
+
+
 # ----------------------------------------------------------------------------- the table
 
 
@@ -170,14 +218,22 @@ TERM_COUNT = len(TERMS)
 
 
 def check_table(terms: tuple[RewardTerm, ...], functions: dict | None = None) -> None:
-    """Raise TypeError where a row has no function, reads a field :class:`RewardInputs` lacks, or
-    repeats a name."""
+    """Raise TypeError where a row has no function, reads an input :class:`RewardInputs` lacks, has
+    a parameter or state that is not one of its fields (the struct is built from ``TERMS``) or
+    that another row declares otherwise, or repeats a name."""
     fields = set(RewardInputs.vars)
+    declared: dict[str, tuple] = {}
     for term in terms:
         term_function(term, functions)
-        unknown = set(term.reads) - fields
+        unknown = set(term.reads) - set(INPUTS)
         if unknown:
             raise TypeError(f"reward term {term.name!r} reads {sorted(unknown)}, which RewardInputs lacks")
+        for item in (*term.params, *term.state):
+            if item.name not in fields or item.name in INPUTS:
+                raise TypeError(f"reward term {term.name!r} declares {item.name!r}, which is no parameter or state "
+                                "field of RewardInputs (built from the rows of TERMS)")
+            if declared.setdefault(item.name, item) != item:
+                raise TypeError(f"{item.name!r} is declared twice, differently: {declared[item.name]} and {item}")
     names = [t.name for t in terms]
     if len(set(names)) != len(names):
         raise TypeError(f"reward term names must be unique, got {names}")
@@ -273,6 +329,22 @@ def collect_and_reset_episode_sums(
 
 for _mask_dtype in (wp.bool, wp.int32, wp.uint8):
     wp.overload(collect_and_reset_episode_sums, {"reset_mask": wp.array(dtype=_mask_dtype)})
+
+
+@wp.kernel
+def zero_term_state_kernel(
+    done: wp.array(dtype=wp.int32),
+    # outputs
+    state: wp.array2d(dtype=Any),
+):
+    """Launch (N, C): zero a term's state (N, C) for the envs with ``done != 0`` (a new episode)."""
+    env, k = wp.tid()
+    if done[env] != 0:
+        state[env, k] = state.dtype(0)
+
+
+for _state_dtype in STATE_DTYPES.values():
+    wp.overload(zero_term_state_kernel, {"state": wp.array2d(dtype=_state_dtype)})
 
 
 @wp.kernel

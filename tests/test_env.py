@@ -72,6 +72,32 @@ def test_the_saved_state_keeps_the_names_older_checkpoints_hold(env):
     assert sorted(env.state_dict()) == sorted(SAVED_STATE)
 
 
+def test_a_state_saved_before_a_reward_term_was_added_loads_with_zero_sums_for_it(env):
+    env.step(torch.zeros(N, 12))
+    state = env.state_dict()
+    older = dict(state, episode_sums=state["episode_sums"][:, :12])  # the table had 12 terms
+    env.reward_computer.episode_sums.fill_(5.0)
+    env.load_state_dict(older)
+    sums = env.reward_computer.episode_sums.numpy()
+    np.testing.assert_array_equal(sums[:, :12], older["episode_sums"].numpy())
+    assert sums.shape[1] > 12 and np.all(sums[:, 12:] == 0.0)
+
+
+def test_a_reward_term_with_state_keeps_it_per_episode_and_saves_it_while_on():
+    from slr_warp.envs.config import RewardConfig
+
+    env = make_env(num_envs=2, graph=False, rewards=RewardConfig(feet_air_time=1.0))
+    assert set(env.state_dict()) - set(SAVED_STATE) == {"air_time", "last_foot_contact"}
+    for _ in range(3):  # spawned in the air: the feet fly
+        env.step(torch.zeros(2, 12))
+    air = env.reward_computer.term_state["air_time"]
+    before = air.numpy().copy()
+    assert np.all(before[1] > 0.0)
+    env.reset(torch.tensor([True, False]))
+    np.testing.assert_array_equal(air.numpy()[0], 0.0)
+    np.testing.assert_array_equal(air.numpy()[1], before[1])
+
+
 def test_two_parts_of_the_env_may_not_save_arrays_under_one_name(env):
     class Twin:
         def carried_arrays(self):

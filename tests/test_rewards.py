@@ -10,7 +10,7 @@ import warp as wp
 
 from slr_warp.envs.config import RewardConfig, paper_rewards, released_code_rewards
 from slr_warp.envs.rewards import RewardComputer
-from slr_warp.kernels.reward_terms import REWARD_TERMS
+from slr_warp.kernels.reward_terms import PARAMS, REWARD_TERMS, RewardParam, TermState
 from slr_warp.kernels import rewards as rk
 
 DEVICE = "cpu"
@@ -36,6 +36,7 @@ def random_state(seed: int = 0) -> dict[str, np.ndarray]:
         "actions_prev2": rng.uniform(-1.0, 1.0, (N, J)),
         "foot_pos_b": rng.uniform(-0.35, 0.0, (N, F, 3)),
         "foot_vel_b": rng.uniform(-1.0, 1.0, (N, F, 3)),
+        "foot_contact": rng.integers(0, 2, (N, F)).astype(np.int32),
     }
 
 
@@ -51,12 +52,13 @@ def neutral_state() -> dict[str, np.ndarray]:
         "commands": z3.copy(), "base_height": np.full(N, 0.32), "joint_vel": zj.copy(),
         "joint_vel_prev": zj.copy(), "joint_torque": zj.copy(), "actions": zj.copy(),
         "actions_prev": zj.copy(), "actions_prev2": zj.copy(), "foot_pos_b": feet,
-        "foot_vel_b": np.zeros((N, F, 3)),
+        "foot_vel_b": np.zeros((N, F, 3)), "foot_contact": np.ones((N, F), np.int32),
     }  # fmt: skip
 
 
 def numpy_raw_terms(s: dict[str, np.ndarray], cfg: RewardConfig, acc_dt: float) -> np.ndarray:
-    """Independent NumPy version of Table A1, columns in REWARD_TERMS order, shape (N, K)."""
+    """Independent NumPy version of Table A1, columns in REWARD_TERMS order, shape (N, K), for a
+    reward computer's first step (feet air time: no foot has air time yet, so 0)."""
     v, w, cmd = s["base_lin_vel_b"], s["base_ang_vel_b"], s["commands"]
     sig = cfg.tracking_sigma
     qdd = (s["joint_vel"] - s["joint_vel_prev"]) / acc_dt
@@ -75,6 +77,7 @@ def numpy_raw_terms(s: dict[str, np.ndarray], cfg: RewardConfig, acc_dt: float) 
         "action_smoothness": np.sum((a - 2.0 * a1 + a2) ** 2, axis=1),
         "foot_clearance": np.sum((cfg.foot_clearance_target - s["foot_pos_b"][:, :, 2]) ** 2 * foot_speed, axis=1),
         "orientation": np.sum(s["projected_gravity"][:, :2] ** 2, axis=1),
+        "feet_air_time": np.zeros(len(v)),
     }
     return np.stack([cols[name] for name in REWARD_TERMS], axis=1)
 
@@ -82,6 +85,9 @@ def numpy_raw_terms(s: dict[str, np.ndarray], cfg: RewardConfig, acc_dt: float) 
 def to_warp(s: dict[str, np.ndarray]) -> dict[str, wp.array]:
     out = {}
     for name, x in s.items():
+        if x.dtype == np.int32:
+            out[name] = wp.array(x, dtype=wp.int32, device=DEVICE)
+            continue
         x = np.ascontiguousarray(x, dtype=np.float32)
         dtype = wp.vec3 if x.ndim >= 2 and x.shape[-1] == 3 else wp.float32
         out[name] = wp.array(x, dtype=dtype, device=DEVICE)
@@ -119,13 +125,15 @@ def test_paper_defaults():
         "power": -2e-5, "tracking_lin_vel": 1.0, "tracking_ang_vel": 0.5, "lin_vel_z": -2.0,
         "ang_vel_xy": -0.05, "joint_acc": -2.5e-7, "base_height": -10.0, "joint_torques": 0.0,
         "action_rate": -0.01, "action_smoothness": -0.01, "foot_clearance": -0.01, "orientation": -0.2,
+        "feet_air_time": 0.0,  # legged_gym's, not in Table A1: off
     }  # fmt: skip
-    assert set(expected) == set(REWARD_TERMS) and len(REWARD_TERMS) == 12
+    assert set(expected) == set(REWARD_TERMS) and len(REWARD_TERMS) == 13
     w = cfg.weights()
-    assert w.dtype == np.float32 and w.shape == (12,)
+    assert w.dtype == np.float32 and w.shape == (13,)
     np.testing.assert_allclose(w, np.array([expected[n] for n in REWARD_TERMS], np.float32))
     assert cfg.tracking_sigma == 0.25 and cfg.base_height_target == 0.32
     assert cfg.foot_clearance_target == -0.22 and cfg.only_positive_rewards is True
+    assert cfg.air_time_target == 0.5 and cfg.air_time_min_command == 0.1
     assert "joint_torques" not in cfg.enabled_terms()
     assert released_code_rewards().foot_clearance == -0.5
     assert rk.TERM_COUNT == len(REWARD_TERMS)
@@ -191,6 +199,69 @@ def test_neutral_state_only_tracking_rewards():
     _, reward, terms = run(cfg, neutral_state())
     np.testing.assert_allclose(reward, (1.0 + 0.5) * DT, rtol=1e-6)
     np.testing.assert_allclose(terms.sum(axis=1), reward, rtol=1e-6)
+
+
+# ----------------------------------------------------------------------------- a term with state
+
+
+def numpy_feet_air_time(contacts, commands, resets, dt, target=0.5, min_command=0.1):
+    """legged_gym's _reward_feet_air_time step by step (float32, as on the device): raw values (T, N)
+    and the final air times (N, F) and last contacts. ``resets[t]`` (N,) marks the envs whose
+    episode starts after step t (air time and last contact cleared)."""
+    air = np.zeros(contacts.shape[1:], np.float32)
+    last = np.zeros(contacts.shape[1:], bool)
+    moving = np.linalg.norm(commands[:, :2], axis=1) > min_command
+    raw = []
+    for contact, reset in zip(contacts.astype(bool), resets):
+        filtered = contact | last
+        last = contact
+        first = (air > 0.0) & filtered
+        air = air + np.float32(dt)
+        raw.append(np.sum((air - np.float32(target)) * first, axis=1) * moving)
+        air = air * ~filtered
+        air[reset], last[reset] = 0.0, False
+    return np.array(raw), air, last.astype(np.int32)
+
+
+def test_feet_air_time_matches_legged_gym_over_steps_and_restarts_with_the_episode():
+    steps, weight = 32, 2.0
+    rng = np.random.default_rng(21)
+    contacts = (rng.random((steps, N, F)) < 0.45).astype(np.int32)
+    contacts[:, 4] = [[0, 0, 1, 1]] * 5 + [[1, 0, 0, 1]] + [[0, 0, 0, 0]] + [[1, 1, 1, 1]] * 25  # lost for one step
+    contacts[:, 2, 0] = np.arange(steps) >= 28  # a long step: 0.58 s in the air, more than 0.5 s
+    resets = np.zeros((steps, N), bool)
+    resets[6, [1, 3]] = True
+    s = random_state(seed=5)
+    s["commands"][0, :2] = [0.05, 0.06]  # slower than 0.1 m/s: pays nothing
+    s["commands"][[2, 4], :2] = [0.5, 0.0]
+    s["foot_contact"] = contacts[0]
+    cfg = only("feet_air_time", weight, only_positive_rewards=False)
+    computer = make_computer(cfg, s)
+    assert set(computer.carried_arrays()) == {"episode_sums", "air_time", "last_foot_contact"}
+    k = REWARD_TERMS.index("feet_air_time")
+    got = []
+    for t in range(steps):
+        wp.copy(computer.inputs.foot_contact, wp.array(contacts[t], dtype=wp.int32, device=DEVICE))
+        computer.compute()
+        got.append(computer.term_values.numpy()[:, k].copy())
+        computer.start_episodes(wp.array(resets[t].astype(np.int32), dtype=wp.int32, device=DEVICE))
+    raw, air, last = numpy_feet_air_time(contacts, s["commands"], resets, DT)
+    assert np.count_nonzero(raw) > 5 and np.any(raw < 0) and np.any(raw > 0), "the data must exercise the term"
+    np.testing.assert_allclose(np.array(got), weight * DT * raw, rtol=1e-6, atol=1e-9)
+    np.testing.assert_array_equal(computer.term_state["air_time"].numpy(), air)
+    np.testing.assert_array_equal(computer.term_state["last_foot_contact"].numpy(), last)
+    # hand-worked env 4: foot 0 lands at step 5 after 5 steps in the air (t_air 0.12 s with the
+    # landing step); its contact lost at step 6 is kept by the filter. Foot 1 lands at step 7
+    # (0.16 s), foot 2 too (0.04 s: its lost contact at step 5 was filtered, step 6 was in the air).
+    np.testing.assert_allclose(raw[:12, 4], [0, 0, 0, 0, 0, 0.12 - 0.5, 0, (0.16 - 0.5) + (0.04 - 0.5), 0, 0, 0, 0],
+                               rtol=1e-5, atol=1e-7)
+    computer.restart()
+    assert not computer.term_state["air_time"].numpy().any() and not computer.term_state["last_foot_contact"].numpy().any()
+
+
+def test_a_term_that_is_off_keeps_no_state():
+    computer = make_computer(paper_rewards(), random_state())
+    assert computer.term_state == {} and set(computer.carried_arrays()) == {"episode_sums"}
 
 
 # ----------------------------------------------------------------------------- fused total
@@ -328,8 +399,13 @@ def test_the_config_has_one_weight_per_table_row_with_its_default():
     names = [f.name for f in dataclasses.fields(RewardConfig)]
     assert names[: len(rk.TERMS)] == list(REWARD_TERMS) == [t.name for t in rk.TERMS]
     assert all(getattr(RewardConfig(), t.name) == t.weight for t in rk.TERMS)
-    assert set(names[len(rk.TERMS):]) == {"tracking_sigma", "base_height_target", "foot_clearance_target",
-                                          "only_positive_rewards"}
+    assert names[len(rk.TERMS):] == ["tracking_sigma", "base_height_target", "foot_clearance_target",
+                                     "air_time_target", "air_time_min_command", "only_positive_rewards"]
+    params = {p.name: p for t in rk.TERMS for p in t.params}
+    assert list(params) == [p.name for p in PARAMS]  # each once, in table order
+    for p in PARAMS:  # a default inside its declared range, in the notation of the config checks
+        assert getattr(RewardConfig(), p.name) == p.default
+        assert {"any": True, "> 0": p.default > 0, ">= 0": p.default >= 0}[p.valid], p
 
 
 @wp.func
@@ -363,3 +439,18 @@ def test_a_row_reading_an_unknown_input_is_refused():
                        {"orientation_x": reward_planar_speed})
     with pytest.raises(TypeError, match="no function reward_base_speed"):
         rk.check_table(rk.TERMS + (rk.RewardTerm("base_speed", 1.0, ("base_lin_vel_b",)),))
+
+
+def test_a_row_declaring_a_parameter_or_state_outside_the_table_or_otherwise_is_refused():
+    with pytest.raises(TypeError, match="no parameter or state field"):
+        rk.check_table(rk.TERMS + (rk.RewardTerm("planar_speed", 1.0, ("base_lin_vel_b",),
+                                                 (RewardParam("speed_scale", 1.0, "> 0", "m/s"),)),),
+                       {"planar_speed": reward_planar_speed})
+    with pytest.raises(TypeError, match="no parameter or state field"):
+        rk.check_table(rk.TERMS + (rk.RewardTerm("planar_speed", 1.0, ("base_lin_vel_b",), (),
+                                                 (TermState("commands", "float32", "foot_contact"),)),),
+                       {"planar_speed": reward_planar_speed})
+    sigma = RewardParam("tracking_sigma", 0.5, "> 0", "another default")
+    with pytest.raises(TypeError, match="declared twice"):
+        rk.check_table(rk.TERMS + (rk.RewardTerm("planar_speed", 1.0, ("base_lin_vel_b",), (sigma,)),),
+                       {"planar_speed": reward_planar_speed})

@@ -15,6 +15,7 @@ from typing import Literal
 
 import numpy as np
 
+from slr_warp.kernels.reward_terms import PARAMS as REWARD_PARAMS
 from slr_warp.kernels.reward_terms import REWARD_TERMS
 from slr_warp.kernels.reward_terms import TERMS as REWARD_TABLE
 from slr_warp.robots import go2
@@ -32,13 +33,9 @@ def _enabled_terms(self) -> tuple[str, ...]:
 
 RewardConfig = dataclasses.make_dataclass(
     "RewardConfig",
-    [(t.name, float, dataclasses.field(default=t.weight)) for t in REWARD_TABLE] + [
-        # shaping scale sigma of both tracking terms [m^2/s^2 resp. rad^2/s^2]
-        ("tracking_sigma", float, dataclasses.field(default=0.25)),
-        # desired base height above the local terrain [m] (released code; the paper gives no number)
-        ("base_height_target", float, dataclasses.field(default=0.32)),
-        # desired foot z in the base frame [m] (released code; negative: below the base)
-        ("foot_clearance_target", float, dataclasses.field(default=-0.22)),
+    [(t.name, float, dataclasses.field(default=t.weight)) for t in REWARD_TABLE]
+    + [(p.name, float, dataclasses.field(default=p.default)) for p in REWARD_PARAMS]
+    + [
         # clip each step's total reward at 0, as the released code does (legged_gym's
         # only_positive_rewards) and the paper's curves come from; False: the plain sum of Table A1
         ("only_positive_rewards", bool, dataclasses.field(default=True)),
@@ -48,8 +45,8 @@ RewardConfig = dataclasses.make_dataclass(
 RewardConfig.__module__ = __name__
 RewardConfig.__doc__ = """Reward weights per second of simulated time (one field per term of
 ``kernels/reward_terms.py``'s ``TERMS``, defaults from the paper's Table A1; a weight of exactly 0
-turns its term off) and the shaping constants ``tracking_sigma``, ``base_height_target`` [m],
-``foot_clearance_target`` [m] and ``only_positive_rewards``."""
+turns its term off), the terms' parameters (one field per ``RewardParam`` of the table, e.g.
+``tracking_sigma``, ``base_height_target`` [m]) and ``only_positive_rewards``."""
 
 
 def paper_rewards() -> RewardConfig:

@@ -31,9 +31,12 @@ def state_dict(env) -> dict[str, torch.Tensor]:
     return {name: wp.to_torch(a).clone() for name, a in carried_arrays(env).items()}
 
 def load_state_dict(env, state: dict[str, torch.Tensor]) -> None:
-    """Restore a :meth:`state_dict`; shapes must match (same env count and model). Then every
+    """Restore a :meth:`state_dict`; shapes must match (same env count and model), after each
+    feature has brought an older state to its shapes (``Feature.upgrade_state``). Then every
     feature brings what depends on its arrays in line (``Feature.after_load``)."""
     arrays = carried_arrays(env)
+    for feature in env.features:
+        state = feature.upgrade_state(state)
     for name, array in arrays.items():
         if name not in state:
             raise KeyError(f"env state lacks '{name}'")

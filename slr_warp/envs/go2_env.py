@@ -144,7 +144,7 @@ class Go2Env:
             "foot_pos_b", "foot_vel_b")}
         reward_inputs.update(commands=self.command_generator.commands, actions=pd.actions,
                              actions_prev=pd.actions_prev, actions_prev2=pd.actions_prev2,
-                             joint_torque=pd.joint_torques)
+                             joint_torque=pd.joint_torques, foot_contact=self.contacts.foot_contact)
         self.reward_computer = RewardComputer(cfg.rewards, n, reward_inputs, dt_policy=cfg.policy_dt, device=d)
         self.random_streams = StepCounter(d)  # every random draw is keyed by it
 
@@ -189,6 +189,7 @@ class Go2Env:
         self.pd_control.shift_actions(ep.done, shift_actions)
         ep.reset_state(self.state_0, self.pd_control.default_joint_pos, self.step_counter)
         self.contacts.forget(ep.done)
+        self.reward_computer.start_episodes(ep.done)
         self.pd_control.randomize(ep.done, self.step_counter)
         self.solver.reset(self.state_0, world_mask=ep.world_mask, flags=0)
 

@@ -1,15 +1,17 @@
 """The reward feature's host side: the class that binds the reward inputs, allocates the reward
-buffers once and launches ``kernels/rewards.py`` (its config, :class:`~slr_warp.envs.config.RewardConfig`,
-has one weight per row of ``kernels/reward_terms.py``)."""
+buffers and the terms' state once and launches ``kernels/rewards.py`` (its config,
+:class:`~slr_warp.envs.config.RewardConfig`, has one weight per row of ``kernels/reward_terms.py``
+and one field per parameter of the rows)."""
 
 from __future__ import annotations
 
+import torch
 import warp as wp
 
 from slr_warp.envs.config import RewardConfig
 from slr_warp.envs.feature import Feature
 from slr_warp.kernels import rewards as rk
-from slr_warp.kernels.reward_terms import REWARD_TERMS
+from slr_warp.kernels.reward_terms import PARAMS, REWARD_TERMS, TERMS
 from slr_warp.kernels.rewards import RewardInputs
 
 __all__ = ["RewardComputer"]
@@ -18,9 +20,10 @@ __all__ = ["RewardComputer"]
 class RewardComputer(Feature):
     """Reward buffers allocated once and one fused launch per policy step.
 
-    ``inputs`` names the arrays the terms read (every array field of
+    ``inputs`` names the arrays the terms read (every array input of
     :class:`~slr_warp.kernels.rewards.RewardInputs`: N envs, J joints, F feet); they are read at
-    every :meth:`compute`, so they must keep their addresses.
+    every :meth:`compute`, so they must keep their addresses. The rows' parameters come from
+    ``config``; ``term_state`` holds the state arrays (``TermState``) of the terms that are on.
 
     Outputs (Warp arrays on ``device``; wrap with ``wp.to_torch``):
         reward             (N,)   float32  total reward of the step (clipped at 0 if configured)
@@ -50,9 +53,16 @@ class RewardComputer(Feature):
         self.inputs = _inputs_struct(inputs, self.num_envs)
         s = self.inputs
         s.joint_acc_dt = float(joint_acc_dt)
-        s.tracking_sigma = float(config.tracking_sigma)
-        s.base_height_target = float(config.base_height_target)
-        s.foot_clearance_target = float(config.foot_clearance_target)
+        s.policy_dt = self.dt_policy
+        for param in PARAMS:
+            setattr(s, param.name, float(getattr(config, param.name)))
+        self.term_state: dict[str, wp.array] = {}
+        for term in TERMS:
+            for state in term.state:
+                array = wp.zeros(getattr(s, state.like).shape, dtype=rk.STATE_DTYPES[state.dtype], device=self.device)
+                setattr(s, state.name, array)
+                if getattr(config, term.name) != 0.0:  # a term that is off is not evaluated: no state to keep
+                    self.term_state[state.name] = array
         k = len(REWARD_TERMS)
         self.weights = wp.array(config.weights(), dtype=float, device=self.device)
         self.reward = wp.zeros(self.num_envs, dtype=float, device=self.device)
@@ -118,18 +128,34 @@ class RewardComputer(Feature):
         )
         return self.episode_term_means
 
+    def start_episodes(self, done: wp.array) -> None:
+        """Zero the terms' state of the worlds in ``done`` ((N,) int32), whose episode starts."""
+        for array in self.term_state.values():
+            wp.launch(rk.zero_term_state_kernel, dim=array.shape, inputs=[done], outputs=[array], device=self.device)
+
     def restart(self) -> None:
-        """Zero the running episode sums (as before the first step)."""
+        """Zero the running episode sums and the terms' state (as before the first step)."""
         self.episode_sums.zero_()
+        for array in self.term_state.values():
+            array.zero_()
 
     def carried_arrays(self) -> dict[str, wp.array]:
-        return {"episode_sums": self.episode_sums}
+        return {"episode_sums": self.episode_sums, **self.term_state}
+
+    def upgrade_state(self, state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Episode sums saved before terms were added to the end of the table get a zero column for
+        each (those terms were not summed)."""
+        sums, k = state.get("episode_sums"), len(REWARD_TERMS)
+        if sums is not None and sums.ndim == 2 and sums.shape[1] < k:
+            state = {**state, "episode_sums": torch.nn.functional.pad(sums, (0, k - sums.shape[1]))}
+        return state
 
 
 def _inputs_struct(arrays: dict[str, wp.array], n: int) -> RewardInputs:
     """A :class:`RewardInputs` holding ``arrays``, each checked against its field's dtype and N."""
     s = RewardInputs()
-    wanted = {name: var.type for name, var in RewardInputs.vars.items() if isinstance(var.type, wp.array)}
+    wanted = {name: var.type for name, var in RewardInputs.vars.items()
+              if name in rk.INPUTS and isinstance(var.type, wp.array)}
     missing, unknown = set(wanted) - set(arrays), set(arrays) - set(wanted)
     if missing or unknown:
         raise ValueError(f"reward inputs: missing {sorted(missing)}, unknown {sorted(unknown)}")
