@@ -35,7 +35,7 @@ import torch
 from torch import Tensor, nn
 
 from slr_warp.algorithms.methods.policy import LatentActorCritic
-from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic
+from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic, flatten_history
 from slr_warp.envs.config import EnvConfig
 from slr_warp.envs.observations import observation_scales
 from slr_warp.envs.pd_control import joint_action_scales
@@ -175,7 +175,7 @@ class DeployablePolicy(nn.Module):
         obs = obs_history[:, -1, :]
         if self.encoder is None:
             return self.actor(obs)
-        latent = self.encoder(obs_history.flatten(1))
+        latent = self.encoder(flatten_history(obs_history))
         return self.actor(torch.cat((obs, latent), dim=-1))
 
     def forward(self, obs_history: Tensor) -> Tensor:

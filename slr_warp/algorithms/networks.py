@@ -42,6 +42,13 @@ _ACTIVATIONS: dict[str, type[nn.Module]] = {
 }
 
 
+def flatten_history(history: Tensor | None) -> Tensor:
+    """o^H (B, H, O), or already flat (B, H*O) -> (B, H*O), as every history encoder reads it."""
+    if history is None:
+        raise ValueError("this policy needs the observation history")
+    return history.reshape(history.shape[0], -1)
+
+
 def mlp(
     input_dim: int, hidden_dims: Sequence[int], output_dim: int, activation: str = "elu"
 ) -> nn.Sequential:
@@ -170,9 +177,7 @@ class SLRLatent:
 
     def encode(self, history: Tensor) -> Tensor:
         """z = phi(o^H): history (B, H, O) or already flat (B, H*O) -> (B, Z)."""
-        if history is None:
-            raise ValueError("SLR needs the observation history")
-        return self.encoder(history.reshape(history.shape[0], -1))
+        return self.encoder(flatten_history(history))
 
     def predict_next_latent(self, latent: Tensor, actions: Tensor) -> Tensor:
         """z~_{t+1} = mu([z_t, a_t]): latent (B, Z), actions (B, A) -> (B, Z)."""

@@ -21,14 +21,9 @@ from collections.abc import Mapping, Sequence
 import torch
 from torch import Tensor, nn
 
+from slr_warp.algorithms.networks import flatten_history
+
 Privileged = Mapping[str, Tensor] | None
-
-
-def flatten_history(history: Tensor | None) -> Tensor:
-    """(B, H, O) or already flat (B, H*O) -> (B, H*O)."""
-    if history is None:
-        raise ValueError("this policy needs the observation history")
-    return history.reshape(history.shape[0], -1)
 
 
 class LatentBlock(nn.Module):

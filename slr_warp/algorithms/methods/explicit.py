@@ -21,8 +21,8 @@ from torch import Tensor, nn
 
 from slr_warp.algorithms.config import ExplicitConfig, PrivilegedConfig
 from slr_warp.algorithms.methods import extras as ex
-from slr_warp.algorithms.methods.base import LatentBlock, Privileged, flatten_history
-from slr_warp.algorithms.networks import mlp
+from slr_warp.algorithms.methods.base import LatentBlock, Privileged
+from slr_warp.algorithms.networks import flatten_history, mlp
 from slr_warp.algorithms.storage import Batch
 
 
