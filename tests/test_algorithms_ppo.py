@@ -8,10 +8,12 @@ import torch
 from slr_warp.algorithms.config import AlgorithmConfig, PPOConfig, SLRConfig
 from slr_warp.algorithms.factory import build_algorithm, build_storage
 from slr_warp.algorithms.ppo import PPO, adaptive_learning_rate_, gaussian_kl
+from slr_warp.algorithms.shapes import EnvShapes
 from slr_warp.algorithms.storage import RolloutStorage
 from tiny_configs import SMALL
 
 OBS, ACT, HIST, ENVS, STEPS = 5, 2, 3, 8, 4
+SHAPES = EnvShapes(OBS, ACT, HIST, privileged_dim=10, height_scan_dim=0)
 
 
 def adaptive_learning_rate(learning_rate, kl, desired_kl, factor=1.5, lr_min=1e-5, lr_max=1e-2):
@@ -83,8 +85,8 @@ def _fill(ppo: PPO, storage: RolloutStorage, seed: int = 0) -> None:
 def _trained(method="slr", seed=0):
     torch.manual_seed(seed)
     cfg = _cfg(method)
-    ppo = build_algorithm(cfg, OBS, ACT, HIST)
-    storage = build_storage(cfg, ENVS, OBS, ACT, HIST)
+    ppo = build_algorithm(cfg, SHAPES)
+    storage = build_storage(cfg, ENVS, SHAPES)
     _fill(ppo, storage, seed)
     before = {k: v.clone() for k, v in ppo.policy.state_dict().items()}
     logs = ppo.update(storage)
@@ -143,7 +145,7 @@ def test_state_round_trip_through_a_file(tmp_path):
     ppo.learning_rate = 3.3e-4  # make the learning rate distinctive
     write_atomic(tmp_path / "model.pt", ppo.state_dict())
     torch.manual_seed(123)
-    fresh = build_algorithm(_cfg(), OBS, ACT, HIST)
+    fresh = build_algorithm(_cfg(), SHAPES)
     assert not torch.equal(fresh.policy.encoder[0].weight, ppo.policy.encoder[0].weight)
     fresh.load_state_dict(torch.load(tmp_path / "model.pt", weights_only=True))
     assert fresh.learning_rate == pytest.approx(3.3e-4)
@@ -196,9 +198,9 @@ def test_custom_extension_plugs_in():
     torch.manual_seed(0)
     cfg = _cfg("ppo")
     ext = _CountingExtension()
-    ppo = build_algorithm(cfg, OBS, ACT, HIST)
+    ppo = build_algorithm(cfg, SHAPES)
     ppo = PPO(ppo.policy, cfg.ppo, {"toy": ext})
-    storage = build_storage(cfg, ENVS, OBS, ACT, HIST)
+    storage = build_storage(cfg, ENVS, SHAPES)
     _fill(ppo, storage)
     logs = ppo.update(storage)
     assert ext.calls == 4 and logs["toy/constant"] == 1.0 and logs["toy/penalty"] > 0.0
@@ -239,7 +241,7 @@ def test_ppo_loss_by_hand():
     # values 0.5, 0.1, -0.3 from old values 0 towards returns 1, 1, -1 (clipped to +-0.2):
     # value loss = mean(max(0.25, 0.64), max(0.81, 0.81), max(0.49, 0.64)) = 2.09 / 3
     cfg = _cfg("ppo")
-    ppo = build_algorithm(cfg, OBS, ACT, HIST)
+    ppo = build_algorithm(cfg, SHAPES)
     mean, std = torch.zeros(3, ACT), torch.ones(3, ACT)
     old_log_prob = torch.tensor([-1.0, -2.0, -0.5])
     log_prob = old_log_prob + torch.log(torch.tensor([1.5, 0.5, 1.0]))
@@ -263,7 +265,7 @@ def test_minibatch_step_normalises_advantages(mode):
 
     cfg = _cfg("ppo")
     cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, advantage_normalization=mode))
-    ppo = build_algorithm(cfg, OBS, ACT, HIST)
+    ppo = build_algorithm(cfg, SHAPES)
     seen = []
     real = ppo._ppo_loss
 
@@ -290,8 +292,8 @@ def test_one_minibatch_step_descends_the_loss_it_was_given():
     cfg = _cfg("ppo")
     cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, schedule="fixed", learning_rate=1e-5,
                                                           num_mini_batches=1, num_learning_epochs=1))
-    ppo = build_algorithm(cfg, OBS, ACT, HIST)
-    storage = build_storage(cfg, ENVS, OBS, ACT, HIST)
+    ppo = build_algorithm(cfg, SHAPES)
+    storage = build_storage(cfg, ENVS, SHAPES)
     _fill(ppo, storage)
     batch = storage.gather(torch.arange(ENVS * STEPS))
     adv_mean, adv_std = ppo.advantage_statistics(storage)

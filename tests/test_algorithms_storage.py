@@ -175,11 +175,12 @@ def test_minibatches_cover_each_epoch_and_keep_fields_aligned():
 
 def test_the_memory_estimate_counts_the_history_of_both_steps_and_stays_below_the_storage():
     from slr_warp.algorithms.factory import build_storage
+    from slr_warp.evaluation.loading import env_shapes
     from slr_warp.runners.config import memory_estimate_bytes, train_config
 
     cfg = train_config("slr", num_envs=3)
     cfg.algorithm.ppo.num_steps_per_env = 5
-    storage = build_storage(cfg.algorithm, 3, 45, 12, cfg.env.observations.history_length)
+    storage = build_storage(cfg.algorithm, 3, env_shapes(cfg.env))
     total = sum(t.numel() * t.element_size() for t in vars(storage).values() if isinstance(t, torch.Tensor))
     observations = sum(t.numel() * t.element_size() for t in (storage.obs, storage.history, storage.next_history))
     rollout_part = memory_estimate_bytes(cfg) - 3 * 32 * 1024  # less the simulation state

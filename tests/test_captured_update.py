@@ -12,7 +12,7 @@ import torch
 from slr_warp.algorithms.captured_update import CapturedUpdate
 from slr_warp.algorithms.config import AlgorithmConfig, PPOConfig, SLRConfig
 from slr_warp.algorithms.factory import build_algorithm, build_storage
-from test_algorithms_ppo import ACT, ENVS, HIST, OBS, STEPS, _fill
+from test_algorithms_ppo import ENVS, SHAPES, STEPS, _fill
 from tiny_configs import SMALL
 
 
@@ -23,7 +23,7 @@ def _pair(method, normalization):
                       advantage_normalization=normalization),
     )
     torch.manual_seed(0)
-    ppo = build_algorithm(cfg, OBS, ACT, HIST)
+    ppo = build_algorithm(cfg, SHAPES)
     twin = copy.deepcopy(ppo)
     return cfg, ppo, twin
 
@@ -31,8 +31,8 @@ def _pair(method, normalization):
 @pytest.mark.parametrize("method,normalization", [("slr", "batch"), ("slr", "minibatch"), ("ppo", "batch")])
 def test_static_buffer_path_matches_ppo_update_over_several_updates(method, normalization):
     cfg, ppo, twin = _pair(method, normalization)
-    storage = build_storage(cfg, ENVS, OBS, ACT, HIST)
-    twin_storage = build_storage(cfg, ENVS, OBS, ACT, HIST)
+    storage = build_storage(cfg, ENVS, SHAPES)
+    twin_storage = build_storage(cfg, ENVS, SHAPES)
     updater = CapturedUpdate(twin, twin_storage, enabled=True, warm_up=2)
     assert not updater.use_graph  # CPU: eager
     for seed in range(3):  # several updates: the log sums must restart from zero each time
@@ -57,7 +57,7 @@ def test_static_index_is_the_minibatch_that_was_trained_on():
     # a storage where only one sample carries a huge advantage: whichever minibatch holds it
     # must be the one gathered through the static index (checked via the logged surrogate)
     cfg, ppo, _ = _pair("ppo", "minibatch")
-    storage = build_storage(cfg, ENVS, OBS, ACT, HIST)
+    storage = build_storage(cfg, ENVS, SHAPES)
     _fill(ppo, storage, 0)
     updater = CapturedUpdate(ppo, storage, warm_up=1)
     torch.manual_seed(7)
@@ -72,7 +72,7 @@ def test_static_index_is_the_minibatch_that_was_trained_on():
 
     ppo.minibatch_step = spy
     updater.update()
-    flat_obs = storage.obs.reshape(-1, OBS)
+    flat_obs = storage.obs.reshape(-1, SHAPES.obs_dim)
     assert len(seen) == len(indices)
     for obs, index in zip(seen, indices, strict=True):
         assert torch.equal(obs, flat_obs[index])

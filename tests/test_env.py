@@ -98,6 +98,13 @@ def test_a_reward_term_with_state_keeps_it_per_episode_and_saves_it_while_on():
     np.testing.assert_array_equal(air.numpy()[1], before[1])
 
 
+def test_the_networks_are_sized_by_the_env_built_or_only_configured(env):
+    from slr_warp.algorithms.shapes import EnvShapes
+    from slr_warp.evaluation.loading import env_shapes
+
+    assert EnvShapes.of(env) == env_shapes(env.cfg) == EnvShapes(45, 12, 10, privileged_dim=10, height_scan_dim=0)
+
+
 def test_two_parts_of_the_env_may_not_save_arrays_under_one_name(env):
     class Twin:
         def carried_arrays(self):

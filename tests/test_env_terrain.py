@@ -56,6 +56,10 @@ def test_the_saved_state_of_a_terrain_env_adds_the_curriculum_and_the_height_sca
     plain = set(SAVED_STATE)
     assert set(env.state_dict()) - plain == {"terrain_levels", "terrain_rng", "terrain_mean_level", "height_scan"}
     assert plain <= set(env.state_dict())
+    from slr_warp.algorithms.shapes import EnvShapes
+    from slr_warp.evaluation.loading import env_shapes
+
+    assert EnvShapes.of(env) == env_shapes(cfg.env) and EnvShapes.of(env).height_scan_dim == 17 * 11
 
 
 def test_env_runs_on_a_usd_scene_from_the_terrain_cli(tmp_path):

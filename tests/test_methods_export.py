@@ -10,6 +10,7 @@ import torch
 
 from slr_warp.algorithms.config import ExplicitConfig, HIMConfig, ImplicitConfig, NetworkConfig
 from slr_warp.algorithms.factory import build_algorithm_and_spec
+from slr_warp.algorithms.shapes import EnvShapes
 from slr_warp.envs.config import go2_env
 from slr_warp.export import DeployablePolicy, export_policy
 from slr_warp.runners.config import ALGORITHMS
@@ -18,6 +19,7 @@ ort = pytest.importorskip("onnxruntime")
 pytestmark = pytest.mark.filterwarnings("ignore:`torch.jit.load` is deprecated:DeprecationWarning")
 
 H, O, A = 10, 45, 12
+SHAPES = EnvShapes(O, A, H, privileged_dim=10, height_scan_dim=187)
 SMALL = NetworkConfig(
     actor_hidden_dims=(32, 16), critic_hidden_dims=(16,), encoder_hidden_dims=(32,),
     transition_hidden_dims=(16,), latent_dim=8,
@@ -33,7 +35,7 @@ def small_policy(algo: str):
         implicit=ImplicitConfig(teacher_hidden_dims=(16,), student_hidden_dims=(32,)),
         him=HIMConfig(encoder_hidden_dims=(32,), target_hidden_dims=(16,)),
     )
-    ppo, spec = build_algorithm_and_spec(cfg, O, A, H)
+    ppo, spec = build_algorithm_and_spec(cfg, SHAPES)
     return cfg, ppo.policy.eval(), spec
 
 

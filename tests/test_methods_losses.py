@@ -15,10 +15,12 @@ from slr_warp.algorithms.config import (
 )
 from slr_warp.algorithms.factory import build_algorithm_and_spec, build_storage
 from slr_warp.algorithms.methods import sinkhorn_knopp, swapped_prediction_loss
+from slr_warp.algorithms.shapes import EnvShapes
 from slr_warp.algorithms.storage import Batch
 from tiny_configs import SMALL
 
 O, A, H, ENVS, STEPS = 45, 12, 10, 6, 4
+SHAPES = EnvShapes(O, A, H, privileged_dim=10, height_scan_dim=187)
 
 
 def small_cfg(method: str, **sections) -> AlgorithmConfig:
@@ -56,7 +58,7 @@ def batch_with(extras, dones=None, size=3) -> Batch:
 
 # ---------------------------------------------------------------- explicit
 def test_explicit_mse_by_hand_masks_stale_privileged_columns():
-    ppo, _ = build_algorithm_and_spec(small_cfg("explicit", explicit=ExplicitConfig(hidden_dims=(16,), coef=2.0, targets=("base_lin_vel", "privileged"))), O, A, H)
+    ppo, _ = build_algorithm_and_spec(small_cfg("explicit", explicit=ExplicitConfig(hidden_dims=(16,), coef=2.0, targets=("base_lin_vel", "privileged"))), SHAPES)
     block = ppo.policy.blocks["explicit"]
     estimate = torch.zeros(13)
     estimate[0] = 1.0  # v~_x = 1, everything else 0
@@ -81,7 +83,7 @@ def test_implicit_losses_by_hand():
         latent_dim=2, teacher_hidden_dims=(16,), student_hidden_dims=(16,), student_coef=1.0,
         regularization_coef=0.1,
     )
-    ppo, _ = build_algorithm_and_spec(small_cfg("implicit", implicit=cfg), O, A, H)
+    ppo, _ = build_algorithm_and_spec(small_cfg("implicit", implicit=cfg), SHAPES)
     block = ppo.policy.blocks["implicit"]
     constant_output(block.teacher, torch.tensor([1.0, 2.0]))
     constant_output(block.student, torch.tensor([0.0, 0.0]))
@@ -127,7 +129,7 @@ def test_swapped_prediction_by_hand():
 
 
 def test_him_loss_skips_episode_ends_and_regresses_velocity():
-    ppo, spec = build_algorithm_and_spec(small_cfg("him"), O, A, H)
+    ppo, spec = build_algorithm_and_spec(small_cfg("him"), SHAPES)
     block = ppo.policy.blocks["him"]
     velocity = torch.tensor([[1.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, 2.0, 0.0]])
     extras = {"base_lin_vel": velocity, "privileged": torch.zeros(3, 10)}
@@ -191,8 +193,8 @@ EXPECTED_LOGS["slr_implicit"] = SLR_LOGS | EXPECTED_LOGS["implicit"]
 def trained(method, seed=0, **sections):
     torch.manual_seed(seed)
     cfg = small_cfg(method, **sections)
-    ppo, spec = build_algorithm_and_spec(cfg, O, A, H)
-    storage = build_storage(cfg, ENVS, O, A, H, spec=spec)
+    ppo, spec = build_algorithm_and_spec(cfg, SHAPES)
+    storage = build_storage(cfg, ENVS, SHAPES, spec=spec)
     assert set(storage.extras) == set(spec.extra_fields)
     fill(ppo, storage, spec, seed)
     before = {k: v.clone() for k, v in ppo.policy.state_dict().items()}
@@ -244,7 +246,7 @@ def test_state_round_trip_through_a_file_with_groups(tmp_path):
     ppo, _, _ = trained("slr_explicit")
     write_atomic(tmp_path / "m.pt", ppo.state_dict())
     torch.manual_seed(5)
-    fresh, _ = build_algorithm_and_spec(small_cfg("slr_explicit"), O, A, H)
+    fresh, _ = build_algorithm_and_spec(small_cfg("slr_explicit"), SHAPES)
     fresh.load_state_dict(torch.load(tmp_path / "m.pt", weights_only=True))
     for (name, a), b in zip(ppo.policy.state_dict().items(), fresh.policy.state_dict().values(), strict=True):
         assert torch.equal(a, b), name

@@ -13,10 +13,12 @@ from slr_warp.algorithms.config import (
 )
 from slr_warp.algorithms.factory import build_algorithm_and_spec
 from slr_warp.algorithms.methods import LatentActorCritic
+from slr_warp.algorithms.shapes import EnvShapes
 from slr_warp.algorithms.storage import Batch
 from tiny_configs import SMALL
 
 O, A, H, B = 45, 12, 10, 6
+SHAPES = EnvShapes(O, A, H, privileged_dim=10, height_scan_dim=187)
 COMPOSITE = ("implicit", "explicit", "slr_explicit", "slr_implicit", "him")
 # deployed latent size: slr 4, implicit 8, explicit 3 + 10, him 3 + 16
 LATENT = {"implicit": 8, "explicit": 10, "slr_explicit": 14, "slr_implicit": 12, "him": 19}
@@ -35,7 +37,7 @@ def small_cfg(method: str, **sections) -> AlgorithmConfig:
 
 def build(method: str, seed: int = 0, **sections):
     torch.manual_seed(seed)
-    return build_algorithm_and_spec(small_cfg(method, **sections), O, A, H)
+    return build_algorithm_and_spec(small_cfg(method, **sections), SHAPES)
 
 
 def random_extras(spec, batch: int = B, seed: int = 1) -> dict[str, torch.Tensor]:

@@ -315,6 +315,16 @@ def test_keys_added_since_a_checkpoint_count_as_defaults():
         ckpt.check_compatible(state, cfg)
 
 
+def test_keys_removed_since_a_checkpoint_are_passed_over():
+    cfg = small_config("slr")
+    saved = to_dict(cfg)
+    saved["algorithm"]["privileged"].update(privileged_dim=10, height_scan_dim=187)  # fields of older runs
+    ckpt.check_compatible({"config": json.dumps(saved)}, cfg)
+    saved["algorithm"]["privileged"]["critic_height_scan"] = True  # a field that still exists still counts
+    with pytest.raises(ckpt.CheckpointError, match="critic_height_scan"):
+        ckpt.check_compatible({"config": json.dumps(saved)}, cfg)
+
+
 def test_sigterm_to_a_background_run_writes_a_checkpoint(tmp_path):
     # started the way `nohup train_slr.py &` starts it (SIGINT ignored), stopped the way a batch
     # scheduler stops it (SIGTERM): the run must end cleanly with a checkpoint of where it got to

@@ -34,6 +34,7 @@ _SUBMODULE = {
     "build_algorithm_and_spec": "factory",
     "build_storage": "factory",
     "method_spec": "factory",
+    "EnvShapes": "shapes",
     "LatentActorCritic": "methods",
     "MethodSpec": "methods",
     "ActorCritic": "networks",

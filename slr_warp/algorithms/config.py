@@ -119,17 +119,15 @@ class SLRConfig:
 
 @dataclass
 class PrivilegedConfig:
-    """Sizes of the privileged quantities that training (never deployment) may read.
+    """Which privileged quantities, besides e_t, training (never deployment) may read.
 
-    e_t (``privileged_dim`` = 10, paper Sec. 4.2): friction, restitution, 4 foot heights above
-    the terrain [m], 4 foot contacts (0/1). The base linear velocity (3, body frame, m/s) is
-    always available as a target or critic input. ``critic_height_scan`` appends the terrain
-    height scan (``height_scan_dim`` = 17 x 11 points, m) to a privileged critic's input; the
-    env must then be built with ``EnvConfig.height_scan = True``.
+    e_t (paper Sec. 4.2: friction, restitution, 4 foot heights above the terrain [m], 4 foot
+    contacts (0/1)) and the base linear velocity (3, body frame, m/s) are always available as a
+    target or critic input; their sizes are the env's (:class:`~slr_warp.algorithms.shapes.EnvShapes`).
+    ``critic_height_scan`` appends the terrain height scan (17 x 11 points, m) to a privileged
+    critic's input; the env must then be built with ``EnvConfig.height_scan = True``.
     """
 
-    privileged_dim: int = 10
-    height_scan_dim: int = 187
     critic_height_scan: bool = False
 
 

@@ -21,13 +21,21 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from slr_warp.algorithms.shapes import EnvShapes
 from slr_warp.envs.config import EnvConfig, go2_env, validate
+from slr_warp.envs.observations import OBS_DIM
 from slr_warp.envs.pd_control import joint_action_scales
+from slr_warp.envs.privileged import PRIVILEGED_DIM
+from slr_warp.kernels.terrain_height import SCAN_X, SCAN_Y
+from slr_warp.robots.go2 import JOINT_COUNT as ACTION_DIM
 from slr_warp.runners import checkpoint as ckpt
 from slr_warp.runners.config import TrainConfig, from_dict
 
-OBS_DIM = 45
-ACTION_DIM = 12
+
+def env_shapes(env_cfg: EnvConfig) -> EnvShapes:
+    """The sizes of the Go2Env that ``env_cfg`` builds (``EnvShapes.of`` that env), without building it."""
+    scan = len(SCAN_X) * len(SCAN_Y) if env_cfg.height_scan else 0
+    return EnvShapes(OBS_DIM, ACTION_DIM, env_cfg.observations.history_length, PRIVILEGED_DIM, scan)
 
 __all__ = [
     "EvaluationError", "LoadedActor", "has_latent", "is_torchscript", "load_actor", "load_policy",
@@ -63,7 +71,7 @@ def load_policy(checkpoint_path: str | Path, device: str | torch.device = "cpu")
         raise EvaluationError(f"'{path}' is not a slr-warp training checkpoint (no saved config or algorithm)")
     try:
         cfg = from_dict(json.loads(state["config"]))
-        alg = build_algorithm(cfg.algorithm, OBS_DIM, ACTION_DIM, cfg.env.observations.history_length, device)
+        alg = build_algorithm(cfg.algorithm, env_shapes(cfg.env), device)
         alg.policy.load_state_dict(state["algorithm"]["model"])
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         raise EvaluationError(f"cannot rebuild the policy of '{path}': {exc}") from exc

@@ -116,7 +116,8 @@ def config_differences(a: dict, b: dict, prefix: str = "", defaults: dict | None
     """Dotted keys whose values differ between two config dicts.
 
     With ``defaults`` (a dict of the same shape), a key absent from ``a`` (a config saved before
-    the key existed) counts as equal when ``b`` holds the default value.
+    the key existed) counts as equal when ``b`` holds the default value, and a key absent from
+    both ``b`` and the defaults (a field removed since ``a`` was saved) configures nothing.
     """
     out = []
     for key in sorted(set(a) | set(b)):
@@ -126,6 +127,8 @@ def config_differences(a: dict, b: dict, prefix: str = "", defaults: dict | None
         if isinstance(va, dict) and isinstance(vb, dict):
             out += config_differences(va, vb, name + ".", default if isinstance(default, dict) else None)
         elif va == MISSING and default != MISSING and vb == default:
+            continue
+        elif vb == MISSING and defaults is not None and default == MISSING:
             continue
         elif va != vb:
             out.append(f"{name}: {_brief(va)} != {_brief(vb)}")

@@ -10,6 +10,7 @@ from rich.console import Console
 
 from slr_warp.algorithms.captured_update import CapturedUpdate
 from slr_warp.algorithms.factory import build_algorithm_and_spec, build_storage
+from slr_warp.algorithms.shapes import EnvShapes
 from slr_warp.kernels.reward_terms import REWARD_TERMS
 from slr_warp.kernels.resets import END_REASONS
 from slr_warp.runners import checkpoint as ckpt
@@ -32,12 +33,11 @@ class OnPolicyRunner:
         self.device = torch.device(env.device)
         self.console = console or Console(soft_wrap=True)  # one line per iteration, also in log files
         a = cfg.algorithm
-        self.alg, self.spec = build_algorithm_and_spec(a, env.num_obs, env.num_actions, env.history_length, self.device)
+        shapes = EnvShapes.of(env)
+        self.alg, self.spec = build_algorithm_and_spec(a, shapes, self.device)
         self.spec.check_env(env)
         self.uses_history = self.spec.uses_history
-        self.storage = build_storage(
-            a, env.num_envs, env.num_obs, env.num_actions, env.history_length, self.device, spec=self.spec
-        )
+        self.storage = build_storage(a, env.num_envs, shapes, self.device, spec=self.spec)
         if distributed is not None:
             distributed.broadcast_module(self.alg.policy)  # identical start on every rank
             self.alg.distributed = distributed

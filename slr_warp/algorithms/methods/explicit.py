@@ -19,16 +19,16 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from slr_warp.algorithms.config import ExplicitConfig, PrivilegedConfig
+from slr_warp.algorithms.config import ExplicitConfig
 from slr_warp.algorithms.methods import extras as ex
 from slr_warp.algorithms.methods.base import LatentBlock, Privileged
 from slr_warp.algorithms.networks import flatten_history, mlp
 from slr_warp.algorithms.storage import Batch
 
 
-def target_sizes(cfg: ExplicitConfig, privileged: PrivilegedConfig) -> dict[str, int]:
-    """Target name -> number of values, in estimator-output order."""
-    sizes = {ex.BASE_LIN_VEL: ex.BASE_LIN_VEL_DIM, ex.PRIVILEGED: privileged.privileged_dim}
+def target_sizes(cfg: ExplicitConfig, privileged_dim: int) -> dict[str, int]:
+    """Target name -> number of values, in estimator-output order (e_t has ``privileged_dim``)."""
+    sizes = {ex.BASE_LIN_VEL: ex.BASE_LIN_VEL_DIM, ex.PRIVILEGED: privileged_dim}
     return {name: sizes[name] for name in cfg.targets}
 
 
@@ -40,11 +40,11 @@ class ExplicitEstimator(LatentBlock):
         obs_dim: int,
         history_length: int,
         cfg: ExplicitConfig,
-        privileged: PrivilegedConfig,
+        privileged_dim: int,
         activation: str = "elu",
     ) -> None:
         super().__init__()
-        self.targets = target_sizes(cfg, privileged)
+        self.targets = target_sizes(cfg, privileged_dim)
         self.feature_dim = sum(self.targets.values())
         self.extra_fields = {name: (size,) for name, size in self.targets.items()}
         self.estimator = mlp(history_length * obs_dim, cfg.hidden_dims, self.feature_dim, activation)

@@ -22,7 +22,7 @@ from typing import Any
 
 from torch import Tensor, nn
 
-from slr_warp.algorithms.config import ImplicitConfig, PrivilegedConfig
+from slr_warp.algorithms.config import ImplicitConfig
 from slr_warp.algorithms.methods import extras as ex
 from slr_warp.algorithms.methods.base import LatentBlock, Privileged
 from slr_warp.algorithms.networks import flatten_history, mlp
@@ -38,15 +38,15 @@ class PrivilegedLatent(LatentBlock):
         obs_dim: int,
         history_length: int,
         cfg: ImplicitConfig,
-        privileged: PrivilegedConfig,
+        privileged_dim: int,
         activation: str = "elu",
     ) -> None:
         super().__init__()
         self.feature_dim = cfg.latent_dim
-        self.privileged_dim = privileged.privileged_dim
-        self.extra_fields = {ex.PRIVILEGED: (privileged.privileged_dim,)}
+        self.privileged_dim = privileged_dim
+        self.extra_fields = {ex.PRIVILEGED: (privileged_dim,)}
         latent = cfg.latent_dim
-        self.teacher = mlp(privileged.privileged_dim, cfg.teacher_hidden_dims, latent, activation)
+        self.teacher = mlp(privileged_dim, cfg.teacher_hidden_dims, latent, activation)
         self.student = mlp(history_length * obs_dim, cfg.student_hidden_dims, latent, activation)
 
     def teacher_latent(self, privileged: Privileged) -> Tensor:

@@ -31,6 +31,7 @@ from slr_warp.algorithms.methods.policy import LatentActorCritic
 from slr_warp.algorithms.methods.self_learned import SelfLearnedLatent
 from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic
 from slr_warp.algorithms.ppo import Extension
+from slr_warp.algorithms.shapes import EnvShapes
 from slr_warp.algorithms.slr import SLRLoss
 
 BLOCKS: dict[str, tuple[str, ...]] = {
@@ -73,16 +74,14 @@ class Method:
     spec: MethodSpec
 
 
-def _block(
-    name: str, cfg: AlgorithmConfig, obs_dim: int, action_dim: int, history_length: int
-) -> LatentBlock:
-    act = cfg.network.activation
+def _block(name: str, cfg: AlgorithmConfig, shapes: EnvShapes) -> LatentBlock:
+    act, obs_dim, history_length = cfg.network.activation, shapes.obs_dim, shapes.history_length
     if name == "slr":
-        return SelfLearnedLatent(obs_dim, action_dim, history_length, cfg.network)
+        return SelfLearnedLatent(obs_dim, shapes.action_dim, history_length, cfg.network)
     if name == "explicit":
-        return ExplicitEstimator(obs_dim, history_length, cfg.explicit, cfg.privileged, act)
+        return ExplicitEstimator(obs_dim, history_length, cfg.explicit, shapes.privileged_dim, act)
     if name == "implicit":
-        return PrivilegedLatent(obs_dim, history_length, cfg.implicit, cfg.privileged, act)
+        return PrivilegedLatent(obs_dim, history_length, cfg.implicit, shapes.privileged_dim, act)
     if name == "him":
         return HybridInternalModel(obs_dim, history_length, cfg.him, act)
     raise ValueError(f"unknown latent block {name!r}")
@@ -98,18 +97,17 @@ def _extension(name: str, block: LatentBlock, cfg: AlgorithmConfig) -> Extension
     return HIMLoss(cfg.him, block)
 
 
-def _privileged_critic(cfg: AlgorithmConfig) -> dict[str, tuple[int, ...]]:
-    """[base_lin_vel (3), e_t (10)] and, with ``critic_height_scan``, the height scan."""
-    fields = {ex.BASE_LIN_VEL: (ex.BASE_LIN_VEL_DIM,), ex.PRIVILEGED: (cfg.privileged.privileged_dim,)}
+def _privileged_critic(cfg: AlgorithmConfig, shapes: EnvShapes) -> dict[str, tuple[int, ...]]:
+    """[base_lin_vel (3), e_t] and, with ``critic_height_scan``, the height scan."""
+    fields = {ex.BASE_LIN_VEL: (ex.BASE_LIN_VEL_DIM,), ex.PRIVILEGED: (shapes.privileged_dim,)}
     if cfg.privileged.critic_height_scan:
-        fields[ex.HEIGHT_SCAN] = (cfg.privileged.height_scan_dim,)
+        fields[ex.HEIGHT_SCAN] = (shapes.height_scan_dim,)
     return fields
 
 
-def build_method(
-    cfg: AlgorithmConfig, obs_dim: int = 45, action_dim: int = 12, history_length: int = 10
-) -> Method:
-    """The policy (on the CPU), extensions and spec of ``cfg.method``."""
+def build_method(cfg: AlgorithmConfig, shapes: EnvShapes) -> Method:
+    """The policy (on the CPU), extensions and spec of ``cfg.method``, sized by ``shapes``."""
+    obs_dim, action_dim, history_length = shapes.obs_dim, shapes.action_dim, shapes.history_length
     if cfg.method == "ppo":
         return Method(ActorCritic(obs_dim, action_dim, cfg.network), {}, MethodSpec("ppo", False))
     if cfg.method == "slr":
@@ -117,14 +115,12 @@ def build_method(
         return Method(policy, {"slr": SLRLoss(cfg.slr)}, MethodSpec("slr", True))
     if cfg.method not in BLOCKS:
         raise ValueError(f"unknown method {cfg.method!r}")
-    blocks = {
-        name: _block(name, cfg, obs_dim, action_dim, history_length) for name in BLOCKS[cfg.method]
-    }
+    blocks = {name: _block(name, cfg, shapes) for name in BLOCKS[cfg.method]}
     him = cfg.method == "him"
     policy = LatentActorCritic(
         cfg.method, obs_dim, action_dim, history_length, blocks, cfg.network,
         critic_sees_latents=not him,
-        critic_privileged=_privileged_critic(cfg) if him else None,
+        critic_privileged=_privileged_critic(cfg, shapes) if him else None,
     )
     extensions = {name: _extension(name, block, cfg) for name, block in policy.blocks.items()}
     return Method(policy, extensions, MethodSpec(cfg.method, True, policy.extra_fields))
