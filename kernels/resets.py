@@ -183,28 +183,6 @@ def reset_state_kernel(
 
 
 @wp.kernel
-def shift_actions_kernel(
-    actions: wp.array2d[float],
-    done: wp.array[wp.int32],
-    shift: int,
-    # outputs
-    actions_prev: wp.array2d[float],
-    actions_prev2: wp.array2d[float],
-):
-    """a_{t-2} <- a_{t-1} <- a_t, zeroed for worlds that were just reset; dim (num_envs, 12).
-
-    With ``shift == 0`` only the reset worlds are written (zeroed).
-    """
-    env, j = wp.tid()
-    if done[env] != 0:
-        actions_prev2[env, j] = 0.0
-        actions_prev[env, j] = 0.0
-    elif shift != 0:
-        actions_prev2[env, j] = actions_prev[env, j]
-        actions_prev[env, j] = actions[env, j]
-
-
-@wp.kernel
 def curriculum_mask_kernel(
     done: wp.array[wp.int32],
     diverged: wp.array[wp.int32],
@@ -216,25 +194,3 @@ def curriculum_mask_kernel(
     about how far it walked (a blow-up can throw it metres), so it keeps its level. Dim num_envs."""
     env = wp.tid()
     world_mask[env] = done[env] != 0 and diverged[env] == 0
-
-
-@wp.kernel
-def drop_diverged_rewards_kernel(
-    diverged: wp.array[wp.int32],
-    # outputs
-    reward: wp.array[float],
-    term_values: wp.array2d[float],
-    episode_sums: wp.array2d[float],
-):
-    """Zero the reward, terms and episode sums of diverged worlds; launch dim num_envs.
-
-    Their state was not finite, so their reward may not be either: one exploding world must not
-    turn the returns (and then the networks) into NaN.
-    """
-    env = wp.tid()
-    if diverged[env] == 0:
-        return
-    reward[env] = 0.0
-    for k in range(term_values.shape[1]):
-        term_values[env, k] = 0.0
-        episode_sums[env, k] = 0.0

@@ -139,19 +139,6 @@ def test_reset_draws_are_reproducible():
     assert not np.allclose(a, c)
 
 
-def test_shift_actions():
-    a = np.arange(24, dtype=np.float32).reshape(2, 12)
-    prev = wp.array(np.full((2, 12), 5.0, np.float32))
-    prev2 = wp.array(np.full((2, 12), 3.0, np.float32))
-    wp.launch(reset_k.shift_actions_kernel, dim=(2, 12),
-              inputs=[wp.array(a), wp.array(np.array([0, 1], np.int32), dtype=wp.int32), 1],
-              outputs=[prev, prev2], device="cpu")
-    np.testing.assert_array_equal(prev.numpy()[0], a[0])
-    np.testing.assert_array_equal(prev2.numpy()[0], 5.0)
-    np.testing.assert_array_equal(prev.numpy()[1], 0.0)
-    np.testing.assert_array_equal(prev2.numpy()[1], 0.0)
-
-
 def test_base_speed_has_its_own_limit():
     # max_base_speed 100 m/s applies to the 6 base dofs, max_joint_speed 1000 rad/s to the joints:
     # 150 m/s on the base diverges, 150 rad/s on a joint does not, 999 rad/s on a joint does not either
@@ -168,19 +155,6 @@ def test_base_speed_has_its_own_limit():
     assert count == 2
 
 
-def test_shift_zero_only_zeroes_the_reset_worlds():
-    a = np.arange(36, dtype=np.float32).reshape(3, 12)
-    prev = wp.array(np.full((3, 12), 5.0, np.float32))
-    prev2 = wp.array(np.full((3, 12), 3.0, np.float32))
-    wp.launch(reset_k.shift_actions_kernel, dim=(3, 12),
-              inputs=[wp.array(a), wp.array(np.array([0, 1, 0], np.int32), dtype=wp.int32), 0],
-              outputs=[prev, prev2], device="cpu")
-    np.testing.assert_array_equal(prev.numpy()[[0, 2]], 5.0)  # untouched: no shift on a reset call
-    np.testing.assert_array_equal(prev2.numpy()[[0, 2]], 3.0)
-    np.testing.assert_array_equal(prev.numpy()[1], 0.0)
-    np.testing.assert_array_equal(prev2.numpy()[1], 0.0)
-
-
 def test_curriculum_mask_marks_the_done_worlds_but_not_the_diverged_and_leaves_the_global_one():
     done = np.array([0, 3, 1, 0, -1, 1], np.int32)  # any non-zero reason counts as done
     diverged = np.array([0, 0, 0, 1, 0, 1], np.int32)  # the last world ended because it diverged
@@ -188,21 +162,6 @@ def test_curriculum_mask_marks_the_done_worlds_but_not_the_diverged_and_leaves_t
     wp.launch(reset_k.curriculum_mask_kernel, dim=done.size,
               inputs=[wp.array(done, dtype=wp.int32), wp.array(diverged, dtype=wp.int32)], outputs=[mask], device="cpu")
     np.testing.assert_array_equal(mask.numpy(), [False, True, True, False, True, False, True])  # last: not written
-
-
-def test_diverged_worlds_lose_their_reward_terms_and_sums_and_no_other_world_does():
-    rng = np.random.default_rng(3)
-    reward0 = rng.normal(size=4).astype(np.float32)
-    terms0, sums0 = rng.normal(size=(4, 5)).astype(np.float32), rng.normal(size=(4, 5)).astype(np.float32)
-    terms0[2] = 1e30  # finite but exploded
-    diverged = np.array([0, 1, 1, 0], np.int32)
-    reward, terms, sums = wp.array(reward0), wp.array(terms0), wp.array(sums0)
-    wp.launch(reset_k.drop_diverged_rewards_kernel, dim=4, inputs=[wp.array(diverged, dtype=wp.int32)],
-              outputs=[reward, terms, sums], device="cpu")
-    keep = diverged == 0
-    np.testing.assert_array_equal(reward.numpy(), np.where(keep, reward0, 0.0))
-    np.testing.assert_array_equal(terms.numpy(), np.where(keep[:, None], terms0, 0.0))
-    np.testing.assert_array_equal(sums.numpy(), np.where(keep[:, None], sums0, 0.0))
 
 
 def spread(n, seed, max_steps):

@@ -8,6 +8,7 @@ import torch
 import warp as wp
 
 from slr_warp.envs.config import EnvConfig
+from slr_warp.envs.feature import Feature
 from slr_warp.envs.scene import RobotLayout
 from slr_warp.kernels import observations as obs_k
 
@@ -33,7 +34,7 @@ def observation_scales(cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     return scales, noise
 
 
-class Observations:
+class Observations(Feature):
     """o_t and the H most recent observations, oldest first (layout: ``kernels/observations.py``).
 
     Arrays (N envs, float32):
@@ -80,6 +81,18 @@ class Observations:
             dim=(self.num_envs, OBS_DIM),
             inputs=[self.obs, done, int(only_reset)],
             outputs=[self.history],
+            device=self.device,
+        )
+
+    def show_commands(self, commands: wp.array, mask: wp.array, episode_step: wp.array) -> None:
+        """Commands set between steps for the worlds in ``mask`` ((N,) int32), seen at once: written
+        into o_t and the newest history row (every row for a world at episode step 0)."""
+        o = self.cfg.observations
+        wp.launch(
+            obs_k.command_block_kernel,
+            dim=self.num_envs,
+            inputs=[commands, mask, episode_step, o.lin_vel_cmd_scale, o.yaw_cmd_scale],
+            outputs=[self.obs, self.history],
             device=self.device,
         )
 

@@ -122,7 +122,8 @@ def config_differences(a: dict, b: dict, prefix: str = "", defaults: dict | None
     """Dotted keys whose values differ between two config dicts.
 
     With ``defaults`` (a dict of the same shape), a key absent from ``a`` (a config saved before
-    the key existed) counts as equal when ``b`` holds the default value.
+    the key existed) counts as equal when ``b`` holds the default value, and a key absent from
+    both ``b`` and the defaults (a field removed since ``a`` was saved) configures nothing.
     """
     out = []
     for key in sorted(set(a) | set(b)):
@@ -132,6 +133,8 @@ def config_differences(a: dict, b: dict, prefix: str = "", defaults: dict | None
         if isinstance(va, dict) and isinstance(vb, dict):
             out += config_differences(va, vb, name + ".", default if isinstance(default, dict) else None)
         elif va == MISSING and default != MISSING and vb == default:
+            continue
+        elif vb == MISSING and defaults is not None and default == MISSING:
             continue
         elif va != vb:
             out.append(f"{name}: {_brief(va)} != {_brief(vb)}")
@@ -204,10 +207,11 @@ def config_problems(cfg: TrainConfig) -> list[str]:
 
 
 def memory_estimate_bytes(cfg: TrainConfig) -> int:
-    """A lower bound of the memory a run needs: the rollout storage (observations, their history,
-    actions, Gaussian parameters, values, returns) plus the simulation state, about 32 KB a world."""
+    """A lower bound of the memory a run needs: the rollout storage (observations, their history and
+    the next step's, actions, Gaussian parameters, values, returns) plus the simulation state, about
+    32 KB a world."""
     obs, actions = 45, 12
     history = cfg.env.observations.history_length * obs
-    per_step = obs + history + 3 * actions + 8  # o, o^H, action/mean/std, reward/done/value/return/...
+    per_step = obs + 2 * history + 3 * actions + 8  # o, o^H, o^H_{t+1}, action/mean/std, reward/done/value/...
     per_env = 4 * cfg.algorithm.ppo.num_steps_per_env * per_step + 32 * 1024
     return cfg.env.num_envs * per_env
