@@ -40,7 +40,7 @@ from slr_warp.robots import go2
 
 __all__ = ["CONVENTIONS", "Convention", "LeggedGymImportError", "import_legged_gym", "read_mlp"]
 
-ACTION_DIM = go2.NUM_JOINTS
+ACTION_DIM = go2.JOINT_COUNT
 
 
 class LeggedGymImportError(ValueError):
@@ -251,6 +251,7 @@ def import_legged_gym(
     """
     from slr_warp.algorithms.factory import build_algorithm
     from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS
+    from slr_warp.evaluation.loading import env_shapes
     from slr_warp.runners.config import to_json, train_config
 
     if not action_std > 0.0:
@@ -287,7 +288,7 @@ def import_legged_gym(
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        alg = build_algorithm(cfg.algorithm, OBS_DIM, ACTION_DIM, steps, "cpu")
+        alg = build_algorithm(cfg.algorithm, env_shapes(cfg.env), "cpu")
     policy = alg.policy
     position, factor = observation_map(convention)
     their_joint = {name: k for k, name in enumerate(convention.joint_names)}

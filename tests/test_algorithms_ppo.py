@@ -119,8 +119,8 @@ def test_update_changes_parameters_and_logs_finite(method):
 def test_a_critic_warmup_step_moves_the_critic_alone_and_lowers_its_loss(method):
     torch.manual_seed(0)
     cfg = _cfg(method)
-    ppo = build_algorithm(cfg, OBS, ACT, HIST)
-    storage = build_storage(cfg, ENVS, OBS, ACT, HIST)
+    ppo = build_algorithm(cfg, SHAPES)
+    storage = build_storage(cfg, ENVS, SHAPES)
     _fill(ppo, storage)
     before = {k: v.clone() for k, v in ppo.policy.state_dict().items()}
     batch = storage.gather(torch.arange(ENVS * STEPS))
