@@ -17,7 +17,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from slr_warp.cli.checks import output_file_problems
+from slr_warp.checks import output_file_problems
 
 from .config import GRID_TYPES, PRESETS, preset, validate_config
 from .mesh import MESH_SUFFIXES, PREVIEW_SUFFIXES

@@ -6,7 +6,7 @@ import zipfile
 import pytest
 
 from slr_warp.tools import bench, capture_probe
-from slr_warp.cli.checks import input_problems, number_problems, output_problems, unwritable
+from slr_warp.checks import input_problems, number_problems, output_problems, unwritable
 from slr_warp.cli.compare import main as compare_main
 from slr_warp.cli.evaluate import main as eval_main
 from slr_warp.terrains.cli import main as terrain_main

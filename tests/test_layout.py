@@ -44,12 +44,23 @@ def imports(name: str, path: Path, known: set[str], module_level_only: bool) -> 
     return found
 
 
+BASE = ("slr_warp.checks", "slr_warp.signals", "slr_warp.paths")
+"""Modules below everything else: they import nothing of the project, and anything may import them."""
+
+
+def test_base_modules_import_nothing_of_the_project():
+    mods = modules()
+    for name in BASE:
+        bad = imports(name, mods[name], set(mods), module_level_only=False) - {"slr_warp"}
+        assert not bad, f"{name} imports {sorted(bad)}"
+
+
 def test_kernels_and_terrains_import_nothing_from_the_env_or_the_learning_code():
     mods = modules()
     for name, path in mods.items():
-        if name.startswith(("slr_warp.kernels", "slr_warp.terrains")) and not name.endswith(".cli"):
+        if name.startswith(("slr_warp.kernels", "slr_warp.terrains")):  # the terrain CLI included
             bad = {m for m in imports(name, path, set(mods), module_level_only=False)
-                   if not m.startswith(("slr_warp.kernels", "slr_warp.terrains"))}
+                   if not m.startswith(("slr_warp.kernels", "slr_warp.terrains", *BASE))}
             assert not bad, f"{name} imports {sorted(bad)}"
 
 

@@ -6,7 +6,7 @@ import signal
 import pytest
 import torch
 
-from slr_warp.cli.signals import interrupt_on_stop_signals
+from slr_warp.signals import interrupt_on_stop_signals
 from slr_warp.runners.non_finite import NonFiniteTraining, non_finite_entries
 from test_runner import make_runner, small_config
 

@@ -175,7 +175,7 @@ def test_stop_signal_interrupts_and_gives_the_shell_exit_code():
     import os
     import signal
 
-    from slr_warp.cli.signals import interrupt_on_stop_signals
+    from slr_warp.signals import interrupt_on_stop_signals
 
     before = signal.getsignal(signal.SIGTERM)
     with pytest.raises(KeyboardInterrupt, match="SIGTERM"):

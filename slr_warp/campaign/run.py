@@ -17,7 +17,7 @@ def run_campaign(state: CampaignState, device: str, budget: steps.Budget, consol
     """Run what is pending (benchmark, training with quick evaluations, final evaluations) until
     the budget is spent or nothing is left; write the summary. Returns the exit status: 0, 1 when
     a step failed in this call, 130 / 143 after a stop signal."""
-    from slr_warp.cli.signals import interrupt_on_stop_signals
+    from slr_warp.signals import interrupt_on_stop_signals
     from slr_warp.tools.throughput import device_name
 
     console = console or Console(soft_wrap=True)

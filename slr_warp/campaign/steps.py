@@ -21,7 +21,7 @@ from rich.console import Console
 
 from slr_warp.campaign.state import CampaignState
 from slr_warp.runners.checkpoint import checkpoints_by_iteration as checkpoints
-from slr_warp.cli.signals import StopSignal
+from slr_warp.signals import StopSignal
 
 __all__ = ["Budget", "StepContext", "bench", "complete", "final_steps", "quick_eval", "train"]
 

@@ -44,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     start = time.monotonic()
     args = build_parser().parse_args(argv)
-    from slr_warp.cli.checks import number_problems, start_device, unwritable
+    from slr_warp.checks import number_problems, unwritable
 
     problems = number_problems({"--budget-s": (args.budget_s, ">0"), "--seed": (args.seed, ">=0"),
                                 "--num-envs": (args.num_envs, ">=1"), "--iterations": (args.iterations, ">=1"),
@@ -87,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"error: cannot write the campaign to '{run_dir.root}': {problem}", file=sys.stderr)
         return 2
+    from slr_warp.envs.device import start_device
+
     device, problem = start_device(args.device, args.verbose)
     if problem:
         print(f"error: {problem}", file=sys.stderr)

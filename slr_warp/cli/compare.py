@@ -66,7 +66,7 @@ class Stopped(Exception):
 def train_one(algo: str, seed: int, args, device: str, run_dir: Path, stop=None) -> tuple[Path, list[dict[str, float]]]:
     """Train one (method, seed) run; returns its last checkpoint and the logged scalars.
 
-    ``stop``: a deferred :class:`~slr_warp.cli.signals.StopSignal`; once it has come, the run
+    ``stop``: a deferred :class:`~slr_warp.signals.StopSignal`; once it has come, the run
     ends at its iteration boundary (with a checkpoint) and :class:`Stopped` is raised."""
     import torch
 
@@ -149,7 +149,7 @@ def _repeat_problems(args) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from slr_warp.cli.checks import number_problems, output_problems
+    from slr_warp.checks import number_problems, output_problems
 
     args = build_parser().parse_args(argv)
     problems = number_problems({
@@ -195,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
     from slr_warp.envs.device import DeviceError, hide_warp_messages
     from slr_warp.envs.factory import TerrainSpecError
 
-    from slr_warp.cli.signals import interrupt_on_stop_signals
+    from slr_warp.signals import interrupt_on_stop_signals
 
     hide_warp_messages()
     # a first SIGINT / SIGTERM ends the run under way at its iteration boundary, a second at once;

@@ -267,7 +267,7 @@ def _input_errors() -> tuple[type[BaseException], ...]:
     return (ValueError, FileNotFoundError, DeviceError)
 
 
-# option -> rule (see slr_warp.cli.checks), for whichever subcommand has it
+# option -> rule (see slr_warp.checks), for whichever subcommand has it
 NUMBER_RULES = {
     "num_envs": ">=1", "commands_per_env": ">=1", "hold": ">0", "settle": ">=0", "ranges": ">0", "trials": ">=1",
     "speed": ">0", "time_limit": ">0", "spawn_offset": ">=0", "horizontal_scale": ">0", "max_points": ">=1",
@@ -291,7 +291,7 @@ def _velocity_problems(args: argparse.Namespace) -> list[str]:
 
 
 def _checkpoint_problems(args: argparse.Namespace) -> list[str]:
-    from slr_warp.cli.checks import input_problems
+    from slr_warp.checks import input_problems
 
     return input_problems(_inputs(args.checkpoint, "checkpoint"), want="torch file")
 
@@ -309,7 +309,7 @@ def _terrain_problems(args: argparse.Namespace) -> list[str]:
 
 
 def _curves_problems(args: argparse.Namespace) -> list[str]:
-    from slr_warp.cli.checks import input_problems
+    from slr_warp.checks import input_problems
     from slr_warp.evaluation.curves import parse_run_argument
 
     runs = {}
@@ -325,7 +325,7 @@ def _curves_problems(args: argparse.Namespace) -> list[str]:
 def _rollout_problems(args: argparse.Namespace, suffixes: tuple[str, ...], what: str) -> list[str]:
     """The checks of ``play`` and ``video``: the policy file, ``--out``'s suffix, the terrain, the
     command segments."""
-    from slr_warp.cli.checks import input_problems
+    from slr_warp.checks import input_problems
     from slr_warp.evaluation.command_script import parse_segment
     from slr_warp.terrains.config import spec_problem
 
@@ -352,7 +352,7 @@ def _video_problems(args: argparse.Namespace) -> list[str]:
 
 
 def _sim2sim_problems(args: argparse.Namespace) -> list[str]:
-    from slr_warp.cli.checks import input_problems
+    from slr_warp.checks import input_problems
 
     problems = input_problems({"policy file": args.policy, "--metadata": args.metadata})
     try:
@@ -372,7 +372,7 @@ def _input_problems(args: argparse.Namespace) -> list[str]:
     """What is wrong with the command line before any work: numbers out of range, then inputs that
     are not there and option values that cannot be read, then output folders that cannot be
     written (tested without leaving folders behind)."""
-    from slr_warp.cli.checks import number_problems, output_problems
+    from slr_warp.checks import number_problems, output_problems
 
     values = {"--" + name.replace("_", "-"): (getattr(args, name), rule)
               for name, rule in NUMBER_RULES.items() if hasattr(args, name)}

@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from slr_warp.cli.checks import number_problems, start_device, unwritable
+from slr_warp.checks import number_problems, unwritable
 from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, SPAWNS, TERMINATIONS, validate
 from slr_warp.runners.config import ALGORITHMS, TrainConfig, train_config
 
@@ -154,6 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    from slr_warp.envs.device import start_device
+
     device, problem = start_device(args.device, args.verbose)
     if problem:
         print(f"error: {problem}", file=sys.stderr)
@@ -226,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
             f"training {cfg.algo} on {env.num_envs} envs{ranks} ({device}), terrain {cfg.terrain}, "
             f"iterations {runner.iteration}..{cfg.runner.max_iterations}, logs in {log_dir}"
         )
-    from slr_warp.cli.signals import interrupt_on_stop_signals
+    from slr_warp.signals import interrupt_on_stop_signals
     from slr_warp.runners.non_finite import NonFiniteTraining
 
     try:

@@ -44,6 +44,17 @@ def resolve_device(name: str) -> str:
     raise DeviceError(f"unknown device '{name}': use 'cpu', 'cuda' or 'cuda:N'")
 
 
+def start_device(name: str, verbose: bool = False) -> tuple[str | None, str | None]:
+    """Hide Warp's start-up messages (unless ``verbose``) and resolve the device ``name``:
+    ``(device, None)``, or ``(None, the one-line error)`` for a device that cannot be used."""
+    if not verbose:
+        hide_warp_messages()
+    try:
+        return resolve_device(name), None
+    except DeviceError as exc:
+        return None, str(exc)
+
+
 def hide_warp_messages() -> None:
     """Show only Warp's warnings and errors: no start-up banner, no line per kernel module loaded.
 

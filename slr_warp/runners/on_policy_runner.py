@@ -113,7 +113,7 @@ class OnPolicyRunner:
 
         ``after_iteration(runner, scalars) -> bool`` (one process only) is called at every
         iteration boundary, after the logging and the periodic checkpoint; True ends the run
-        there, with a checkpoint of that iteration. ``stop`` (a :class:`~slr_warp.cli.signals.StopSignal`
+        there, with a checkpoint of that iteration. ``stop`` (a :class:`~slr_warp.signals.StopSignal`
         of a deferred stop) ends the run the same way at the boundary after its signal came. A
         KeyboardInterrupt inside an iteration ends it at once without a checkpoint: the state in
         the middle of an iteration cannot be resumed exactly, and the last checkpoint stays the

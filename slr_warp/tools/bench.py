@@ -13,7 +13,7 @@ import json
 import sys
 import time
 
-from slr_warp.cli.checks import number_problems, output_file_problems
+from slr_warp.checks import number_problems, output_file_problems
 from slr_warp.envs.config import CUDA_STREAMS, FOOT_CONTACTS, EnvConfig, SolverConfig
 from slr_warp.robots import go2
 from slr_warp.runners.config import ALGORITHMS

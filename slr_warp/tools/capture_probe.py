@@ -29,7 +29,7 @@ import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from slr_warp.cli.checks import number_problems, output_file_problems
+from slr_warp.checks import number_problems, output_file_problems
 from slr_warp.envs.config import CUDA_STREAMS, EnvConfig
 from slr_warp.runners.config import ALGORITHMS, train_config
 from slr_warp.terrains.config import spec_problem

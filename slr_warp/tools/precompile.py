@@ -29,7 +29,7 @@ from pathlib import Path
 
 import warp as wp
 
-from slr_warp.cli.checks import number_problems, output_problems
+from slr_warp.checks import number_problems, output_problems
 from slr_warp.envs.terrain import TerrainSpecError, terrain_from_spec
 from slr_warp.runners.config import ALGORITHMS
 

@@ -1,4 +1,7 @@
-"""Checks of command-line values shared by the tools, with messages that name the flag."""
+"""Checks of command-line values shared by the commands, with messages that name the flag.
+
+Imports nothing of the project, so that every command line (``slr_warp.cli``, the terrain CLI,
+the tools) can use it."""
 
 from __future__ import annotations
 
@@ -105,15 +108,3 @@ def input_problems(paths: dict[str, str | Path | None], want: str = "file") -> l
             problems.append(f"{what} '{path}' is not a torch checkpoint or TorchScript file (those are zip archives)")
     return problems
 
-
-def start_device(name: str, verbose: bool = False) -> tuple[str | None, str | None]:
-    """Hide Warp's start-up messages (unless ``verbose``) and resolve the device ``name``:
-    ``(device, None)``, or ``(None, the one-line error)`` for a device that cannot be used."""
-    from slr_warp.envs.device import DeviceError, hide_warp_messages, resolve_device
-
-    if not verbose:
-        hide_warp_messages()
-    try:
-        return resolve_device(name), None
-    except DeviceError as exc:
-        return None, str(exc)
