@@ -102,3 +102,12 @@ def test_plain_actor_critic_ignores_history():
     step = policy.act(obs, None)
     assert step.actions.shape == (6, 12) and step.value.shape == (6,)
     assert torch.equal(policy.act_inference(obs, history), policy.act_inference(obs))
+
+
+def test_every_declared_activation_is_built():
+    from slr_warp.algorithms.config import ACTIVATIONS
+    from slr_warp.algorithms.networks import _ACTIVATIONS, mlp
+
+    assert set(_ACTIVATIONS) == set(ACTIVATIONS)
+    for name in ACTIVATIONS:
+        assert isinstance(mlp(3, (4,), 2, name)[1], _ACTIVATIONS[name])

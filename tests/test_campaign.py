@@ -40,11 +40,18 @@ def test_plans_round_trip_and_are_checked():
         plan = make()
         assert plan_from_dict(json.loads(json.dumps(dataclasses.asdict(plan)))) == plan
         assert plan_problems(plan) == []
-    assert PLANS["paper"]().num_envs == 4096 and PLANS["paper"]().train_args == ()
+    assert PLANS["paper"]().num_envs == 4096 and PLANS["paper"]().train_options == {}
     bad = dataclasses.replace(smoke(), save_interval=3, quick_eval_interval=4)
     assert "multiple of save_interval" in plan_problems(bad)[0]
     with pytest.raises(ValueError, match="unknown plan fields"):
         plan_from_dict({**dataclasses.asdict(smoke()), "learning_rate": 1.0})
+    # a campaign.json of an older version keeps the training run's flags: the same plan
+    for make, flags in ((PLANS["released"], ["--control", "released", "--randomization", "released"]),
+                        (smoke, ["--set", "algorithm.ppo.num_steps_per_env=8"])):
+        saved = {k: v for k, v in json.loads(json.dumps(dataclasses.asdict(make()))).items() if k != "train_options"}
+        assert plan_from_dict({**saved, "train_args": flags}) == make()
+    wrong = plan_from_dict({**json.loads(json.dumps(dataclasses.asdict(smoke()))), "iterations": "many"})
+    assert plan_problems(wrong) == ["iterations must be a whole number, got 'many'"]
 
 
 def test_training_stops_at_an_iteration_boundary_and_the_next_call_continues_it(tmp_path):
@@ -144,7 +151,7 @@ def test_no_bench_shapes_only_a_new_campaign(tmp_path, capsys):
 
     args = build_parser().parse_args([str(tmp_path / "n"), "--budget-s", "5", "--plan", "released", "--no-bench"])
     plan = _asked_plan(args)
-    assert plan.bench == () and plan.name == "released" and plan.train_args == PLANS["released"]().train_args
+    assert plan.bench == () and plan.name == "released" and plan.train_options == PLANS["released"]().train_options
     run = tmp_path / "c"
     CampaignState.open(RunDir(run), smoke()).save()
     assert main([str(run), "--no-bench", "--budget-s", "60", "--device", "cpu"]) == 2

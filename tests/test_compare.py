@@ -49,7 +49,8 @@ def test_compare_rejects_unknown_methods():
 
 def test_a_rollout_too_small_for_the_minibatches_is_refused_at_once(tmp_path, capsys):
     assert main(["--num-envs", "1", "--steps-per-env", "2", "--device", "cpu", "--out", str(tmp_path / "c")]) == 2
-    assert "cannot fill PPO's 4 minibatches" in capsys.readouterr().err
+    assert "a rollout of 2 samples (--num-envs x algorithm.ppo.num_steps_per_env) cannot fill 4 minibatches" in (
+        capsys.readouterr().err)
     assert not (tmp_path / "c").exists()
 
 

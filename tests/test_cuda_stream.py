@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from slr_warp.cli.overrides import OverrideError, apply_overrides
+from slr_warp.runners.overrides import OverrideError, apply_overrides
 from slr_warp.cli.train import main as train_main
 from slr_warp.envs.config import CUDA_STREAMS, go2_env, validate
 from slr_warp.envs.device import share_stream_with_torch

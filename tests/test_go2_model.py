@@ -65,6 +65,7 @@ def test_total_mass(mj_model):
     total = float(mj_model.body_mass.sum())
     assert total == pytest.approx(PUBLISHED_TOTAL_MASS, abs=0.1)
     assert total == pytest.approx(go2.TOTAL_MASS, abs=1e-6)
+    assert float(mj_model.body(go2.BASE_NAME).mass[0]) == pytest.approx(go2.BASE_MASS, abs=1e-6)
 
 
 def test_joints(mj_model):

@@ -64,6 +64,17 @@ def test_kernels_and_terrains_import_nothing_from_the_env_or_the_learning_code()
             assert not bad, f"{name} imports {sorted(bad)}"
 
 
+def test_only_the_command_lines_import_the_command_lines():
+    # slr_warp.cli is the top: what a command shares with the campaign, the tools or the terrain
+    # CLI lives below (slr_warp.checks, slr_warp.signals, runners.config.build_config);
+    # ``python -m slr_warp.campaign`` is the campaign command's alias
+    mods = modules()
+    for name, path in mods.items():
+        if not name.startswith("slr_warp.cli") and name != "slr_warp.campaign.__main__":
+            bad = {m for m in imports(name, path, set(mods), module_level_only=False) if m.startswith("slr_warp.cli")}
+            assert not bad, f"{name} imports {sorted(bad)}"
+
+
 def test_no_import_cycle_even_through_imports_inside_functions():
     mods = modules()
     graph = {name: imports(name, path, set(mods), module_level_only=False) for name, path in mods.items()}
@@ -87,3 +98,37 @@ def test_no_import_cycle_even_through_imports_inside_functions():
 def test_no_module_over_500_lines():
     long = {name: n for name, path in modules().items() if (n := len(path.read_text().splitlines())) > 500}
     assert not long, long
+
+
+def _leaves(cls, prefix=""):
+    """(dotted key, field, type) of every field below config dataclass ``cls``, its sections opened."""
+    import dataclasses
+    import typing
+
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(hints[f.name]):
+            yield from _leaves(hints[f.name], f"{prefix}{f.name}.")
+        else:
+            yield f"{prefix}{f.name}", f, hints[f.name]
+
+
+def test_every_config_field_declares_its_valid_values():
+    # a field is added with its range or choices (slr_warp.config_fields), or with a type that
+    # lists its values (bool, Literal); the one check, config_problems, reads them
+    import typing
+
+    from slr_warp.campaign.plans import Plan
+    from slr_warp.config_fields import valid_of
+    from slr_warp.runners.config import TrainConfig
+
+    def lists_its_values(hint):
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        hint = args[0] if typing.get_origin(hint) in (typing.Union, type(int | None)) and len(args) == 1 else hint
+        return hint is bool or typing.get_origin(hint) is typing.Literal
+
+    keys = list(_leaves(TrainConfig)) + list(_leaves(Plan, "plan."))
+    undeclared = [key for key, f, hint in keys if valid_of(f) is None and not lists_its_values(hint)]
+    assert not undeclared, undeclared
+    assert len(keys) > 200  # the whole tree was walked: env, rewards, randomisation, algorithm, runner, plan
+

@@ -225,12 +225,13 @@ def test_composite_state_dict_round_trips():
 
 
 def test_configs_validate():
-    with pytest.raises(ValueError, match="unknown method"):
-        AlgorithmConfig(method="rma")
     from slr_warp.algorithms.config import ExplicitConfig
+    from slr_warp.config_fields import config_problems
 
-    with pytest.raises(ValueError, match="estimation targets"):
-        ExplicitConfig(targets=("terrain",))
+    assert config_problems(AlgorithmConfig(method="rma")) == [
+        "method must be one of slr, ppo, implicit, explicit, slr_explicit, slr_implicit, him, got 'rma'"]
+    assert config_problems(ExplicitConfig(targets=("terrain",))) == [
+        "targets (the estimated quantities) must be made of one of base_lin_vel, privileged, got ('terrain',)"]
     velocity_only = ExplicitConfig(targets=("base_lin_vel",))
     ppo, spec = build("explicit", explicit=velocity_only)
     assert set(spec.extra_fields) == {"base_lin_vel"}

@@ -94,4 +94,4 @@ def test_train_cli_saves_the_geom_names_and_resume_must_match(tmp_path, capsys):
     # the group and its names are the same configuration
     assert train_main(resume + ["--non-colliding", *go2.LEG_GEOM_GROUPS["hips"], "FL_calf_cap"]) == 0
     assert train_main(args + ["--non-colliding", "feet"]) == 2
-    assert "non_colliding_geoms: 'feet'" in capsys.readouterr().err
+    assert "--non-colliding: 'feet'" in capsys.readouterr().err

@@ -15,7 +15,10 @@ def _weights(runner):
     return {k: v.clone() for k, v in runner.alg.policy.state_dict().items()}
 
 
-def test_an_overflowing_reward_is_rolled_back_and_stops_the_run_without_a_nan_checkpoint(tmp_path):
+def test_an_overflowing_reward_is_rolled_back_and_stops_the_run_without_a_nan_checkpoint(tmp_path, monkeypatch):
+    import slr_warp.envs.go2_env as go2_env
+
+    monkeypatch.setattr(go2_env, "validate", lambda cfg: None)  # past the config's check, as an overflow inside
     cfg = small_config("slr")
     cfg.env.rewards.tracking_lin_vel = 1e39  # finite as a Python float, inf once in float32
     runner = make_runner(cfg, tmp_path / "run")
@@ -143,7 +146,8 @@ def test_the_training_command_ends_with_one_line_when_learning_stays_non_finite(
     from slr_warp.cli.train import main as train_main
     from slr_warp.runners import config as run_config
 
-    monkeypatch.setattr(run_config, "RANGE_RULES", ())  # let a bad value through, as a float32 overflow inside would
+    monkeypatch.setattr(run_config, "config_problems", lambda cfg, names=None: [])  # let a bad value through, as a
+    # float32 overflow inside would
     code = train_main(["--device", "cpu", "--num-envs", "4", "--terrain", "plane", "--algo", "ppo",
                        "--log-dir", str(tmp_path / "run"), "--set", "algorithm.ppo.num_steps_per_env=8",
                        "algorithm.ppo.gamma=1e30", "--save-interval", "1"])

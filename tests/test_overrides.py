@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from slr_warp.cli.overrides import FLAG_KEYS, OverrideError, apply_overrides, leaf_keys
+from slr_warp.runners.overrides import FLAG_KEYS, OverrideError, apply_overrides, leaf_keys
 from slr_warp.cli.train import main as train_main
 from slr_warp.runners.config import to_dict, train_config
 
@@ -66,7 +66,6 @@ def test_switch_words_and_float_forms():
     ("env.observations.history_length=2.5", "not a whole number"),
     ("algorithm.ppo.schedule=cosine", "not one of adaptive, fixed"),
     ("algorithm.ppo.gamma=none", "'none' is not a number"),
-    ("algorithm.explicit.targets=base_lin_vel,wind", "estimation targets must be a non-empty subset"),
     ("env.num_envs=8", "use --num-envs"),
     ("env.kp=40", "use --kp"),
     ("runner.max_iterations=3", "use --max-iterations"),
@@ -75,6 +74,19 @@ def test_bad_items_name_what_to_change(item, message):
     with pytest.raises(OverrideError) as info:
         apply_overrides(train_config("slr", num_envs=4), [item])
     assert message in str(info.value)
+
+
+def test_the_types_are_read_here_and_the_ranges_checked_with_the_whole_config():
+    from slr_warp.runners.config import ConfigError, build_config
+
+    cfg = train_config("slr", num_envs=4)
+    apply_overrides(cfg, ["algorithm.explicit.targets=base_lin_vel,wind", "algorithm.ppo.gamma=5"])
+    assert cfg.algorithm.explicit.targets == ("base_lin_vel", "wind") and cfg.algorithm.ppo.gamma == 5.0
+    with pytest.raises(ConfigError, match=r"algorithm.explicit.targets \(the estimated quantities\) must be made "
+                                          r"of one of base_lin_vel, privileged, got \('base_lin_vel', 'wind'\)"):
+        build_config("slr", num_envs=4, overrides=["algorithm.explicit.targets=base_lin_vel,wind"])
+    with pytest.raises(ConfigError, match="needs at least one value"):
+        build_config("slr", num_envs=4, overrides=["algorithm.explicit.targets="])
 
 
 def test_a_key_given_twice_is_refused_and_flag_keys_exist():

@@ -293,9 +293,9 @@ def test_cli_pd_gains_are_saved_used_and_must_match_on_resume(tmp_path, capsys):
     assert train_main(resume) == 2  # the paper's 20 / 0.5 is another configuration
     assert "env.kp" in capsys.readouterr().err
     assert train_main(args + ["--kp", "0"]) == 2
-    assert "kp and kd must be finite and > 0" in capsys.readouterr().err
+    assert "--kp (N m/rad) must be > 0, got 0.0" in capsys.readouterr().err
     assert train_main(args + ["--kd", "nan"]) == 2
-    assert "kp and kd must be finite and > 0" in capsys.readouterr().err
+    assert "--kd = nan is not a finite float32" in capsys.readouterr().err
     released = tmp_path / "released_control"
     args = ["--device", "cpu", "--num-envs", "2", "--max-iterations", "1", "--terrain", "plane",
             "--log-dir", str(released), "--control", "released", "--kd", "0.8"]

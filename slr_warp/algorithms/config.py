@@ -2,7 +2,8 @@
 
 Plain dataclasses whose defaults are the paper's numbers (SLR, CoRL 2024, appendix tables
 A3/A4, which match the rsl_rl PPO defaults). The functions at the bottom build the named
-variants; nothing is changed behind the caller's back (``__post_init__`` only validates).
+variants; nothing is changed behind the caller's back. Every field declares its valid values
+(:mod:`slr_warp.config_fields`).
 
 Methods (``AlgorithmConfig.method``): ``"ppo"`` (SLR w/o latent), ``"slr"``, and the paper's
 ablations ``"implicit"``, ``"explicit"``, ``"slr_explicit"``, ``"slr_implicit"`` plus
@@ -11,8 +12,11 @@ ablations ``"implicit"``, ``"explicit"``, ``"slr_explicit"``, ``"slr_implicit"``
 
 from __future__ import annotations
 
+import typing
 from dataclasses import dataclass, field
 from typing import Literal
+
+from slr_warp.config_fields import one_of, ranged
 
 AdvantageNormalization = Literal["batch", "minibatch", "none"]
 LearningRateSchedule = Literal["adaptive", "fixed"]
@@ -23,6 +27,9 @@ METHODS: tuple[str, ...] = (
 )
 ESTIMATION_TARGETS: tuple[str, ...] = ("base_lin_vel", "privileged")
 """Quantities an explicit estimator may regress (names of rollout extras)."""
+Activation = Literal["elu", "relu", "tanh", "leaky_relu"]
+ACTIVATIONS: tuple[str, ...] = typing.get_args(Activation)
+"""Activations between the hidden layers (``networks.mlp``)."""
 
 
 @dataclass
@@ -34,19 +41,13 @@ class NetworkConfig:
     model with one hidden layer of 32 (see :func:`released_network`).
     """
 
-    actor_hidden_dims: tuple[int, ...] = (512, 256, 128)
-    critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
-    encoder_hidden_dims: tuple[int, ...] = (256, 128)
-    transition_hidden_dims: tuple[int, ...] = (256, 128)
-    latent_dim: int = 20
-    activation: str = "elu"
-    init_noise_std: float = 1.0
-
-    def __post_init__(self) -> None:
-        if self.latent_dim <= 0:
-            raise ValueError(f"latent_dim must be positive, got {self.latent_dim}")
-        if self.init_noise_std <= 0.0:
-            raise ValueError(f"init_noise_std must be positive, got {self.init_noise_std}")
+    actor_hidden_dims: tuple[int, ...] = ranged((512, 256, 128), ">= 1")
+    critic_hidden_dims: tuple[int, ...] = ranged((512, 256, 128), ">= 1")
+    encoder_hidden_dims: tuple[int, ...] = ranged((256, 128), ">= 1")
+    transition_hidden_dims: tuple[int, ...] = ranged((256, 128), ">= 1")
+    latent_dim: int = ranged(20, ">= 1")
+    activation: Activation = "elu"
+    init_noise_std: float = ranged(1.0, "> 0")
 
 
 @dataclass
@@ -60,36 +61,30 @@ class PPOConfig:
     ``"none"`` leaves advantages as they are.
     """
 
-    num_steps_per_env: int = 24
-    num_learning_epochs: int = 5
-    num_mini_batches: int = 4
-    clip_param: float = 0.2
-    value_loss_coef: float = 1.0
+    num_steps_per_env: int = ranged(24, ">= 1")
+    num_learning_epochs: int = ranged(5, ">= 1")
+    num_mini_batches: int = ranged(4, ">= 1")
+    clip_param: float = ranged(0.2, "> 0", "the PPO clip")
+    value_loss_coef: float = ranged(1.0, ">= 0", "the value-loss weight")
     use_clipped_value_loss: bool = True
-    entropy_coef: float = 0.01
-    gamma: float = 0.99
-    lam: float = 0.95
-    learning_rate: float = 1e-3
+    entropy_coef: float = ranged(0.01, ">= 0", "the entropy bonus")
+    gamma: float = ranged(0.99, "(0, 1]", "the discount")
+    lam: float = ranged(0.95, "(0, 1]", "the GAE lambda")
+    learning_rate: float = ranged(1e-3, "(0, 1]")
     schedule: LearningRateSchedule = "adaptive"
-    desired_kl: float = 0.01
-    lr_factor: float = 1.5
-    lr_min: float = 1e-5
-    lr_max: float = 1e-2
-    max_grad_norm: float = 1.0
-    adam_eps: float = 1e-8
+    desired_kl: float = ranged(0.01, "> 0", "the adaptive learning rate's KL target")
+    lr_factor: float = ranged(1.5, ">= 1", "the adaptive learning rate's step factor")
+    lr_min: float = ranged(1e-5, "(0, 1]")
+    lr_max: float = ranged(1e-2, "(0, 1]")
+    max_grad_norm: float = ranged(1.0, "> 0", "the gradient-norm clip (0 would stop all learning)")
+    adam_eps: float = ranged(1e-8, "> 0", "Adam's epsilon")
     advantage_normalization: AdvantageNormalization = "batch"
 
-    def __post_init__(self) -> None:
-        if self.schedule not in ("adaptive", "fixed"):
-            raise ValueError(f"unknown schedule {self.schedule!r}")
-        if self.advantage_normalization not in ("batch", "minibatch", "none"):
-            raise ValueError(f"unknown advantage_normalization {self.advantage_normalization!r}")
-        for name in ("num_steps_per_env", "num_mini_batches", "num_learning_epochs"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+    def relation_problems(self, prefix: str) -> list[str]:
         if not self.lr_min <= self.learning_rate <= self.lr_max:
-            raise ValueError(f"learning_rate must lie in [lr_min, lr_max] = [{self.lr_min}, {self.lr_max}], "
-                             f"got {self.learning_rate}")
+            return [f"{prefix}learning_rate must lie in [lr_min, lr_max] = [{self.lr_min}, {self.lr_max}], "
+                    f"got {self.learning_rate}"]
+        return []
 
 
 @dataclass
@@ -105,16 +100,10 @@ class SLRConfig:
     """
 
     variant: TripletVariant = "paper"
-    coef: float = 1.0
-    margin: float = 1.0
+    coef: float = ranged(1.0, ">= 0", "the triplet loss weight")
+    margin: float = ranged(1.0, ">= 0")
     detach_negative: bool = True
     detach_next_latent: bool = False
-
-    def __post_init__(self) -> None:
-        if self.variant not in ("paper", "released"):
-            raise ValueError(f"unknown triplet variant {self.variant!r}")
-        if self.margin < 0.0:
-            raise ValueError(f"margin must be non-negative, got {self.margin}")
 
 
 @dataclass
@@ -128,8 +117,8 @@ class PrivilegedConfig:
     env must then be built with ``EnvConfig.height_scan = True``.
     """
 
-    privileged_dim: int = 10
-    height_scan_dim: int = 187
+    privileged_dim: int = ranged(10, "[10, 10]", "e_t's size, fixed by the env")
+    height_scan_dim: int = ranged(187, "[187, 187]", "the height scan's points, fixed by the env")
     critic_height_scan: bool = False
 
 
@@ -144,17 +133,11 @@ class ImplicitConfig:
     deployed policy uses phi(o^H).
     """
 
-    latent_dim: int = 8
-    teacher_hidden_dims: tuple[int, ...] = (256, 128)
-    student_hidden_dims: tuple[int, ...] = (256, 128)
-    student_coef: float = 1.0
-    regularization_coef: float = 0.1
-
-    def __post_init__(self) -> None:
-        if self.latent_dim <= 0:
-            raise ValueError(f"latent_dim must be positive, got {self.latent_dim}")
-        if self.student_coef < 0.0 or self.regularization_coef < 0.0:
-            raise ValueError("implicit loss coefficients must be non-negative")
+    latent_dim: int = ranged(8, ">= 1")
+    teacher_hidden_dims: tuple[int, ...] = ranged((256, 128), ">= 1")
+    student_hidden_dims: tuple[int, ...] = ranged((256, 128), ">= 1")
+    student_coef: float = ranged(1.0, ">= 0")
+    regularization_coef: float = ranged(0.1, ">= 0")
 
 
 @dataclass
@@ -169,16 +152,11 @@ class ExplicitConfig:
     gradient never shrinks PPO's through the shared clip; ``None`` puts it in PPO's group.
     """
 
-    hidden_dims: tuple[int, ...] = (256, 128)
-    targets: tuple[str, ...] = ("privileged",)
-    coef: float = 1.0
-    learning_rate: float | None = 1e-3
-    max_grad_norm: float = 1.0
-
-    def __post_init__(self) -> None:
-        unknown = [t for t in self.targets if t not in ESTIMATION_TARGETS]
-        if unknown or not self.targets:
-            raise ValueError(f"estimation targets must be a non-empty subset of {ESTIMATION_TARGETS}")
+    hidden_dims: tuple[int, ...] = ranged((256, 128), ">= 1")
+    targets: tuple[str, ...] = one_of(("privileged",), ESTIMATION_TARGETS, "the estimated quantities", nonempty=True)
+    coef: float = ranged(1.0, ">= 0")
+    learning_rate: float | None = ranged(1e-3, "(0, 1]")
+    max_grad_norm: float = ranged(1.0, "> 0")
 
 
 @dataclass
@@ -193,23 +171,17 @@ class HIMConfig:
     ``max_grad_norm``) as HIM's separate estimator optimiser.
     """
 
-    encoder_hidden_dims: tuple[int, ...] = (128, 64)
-    target_hidden_dims: tuple[int, ...] = (128, 64)
-    latent_dim: int = 16
-    num_prototypes: int = 32
-    temperature: float = 3.0
-    sinkhorn_epsilon: float = 0.05
-    sinkhorn_iterations: int = 3
-    velocity_coef: float = 1.0
-    swap_coef: float = 1.0
-    learning_rate: float | None = 1e-3
-    max_grad_norm: float = 10.0
-
-    def __post_init__(self) -> None:
-        if self.num_prototypes < 2 or self.latent_dim < 1:
-            raise ValueError("HIM needs at least two prototypes and a positive latent_dim")
-        if self.temperature <= 0.0 or self.sinkhorn_epsilon <= 0.0:
-            raise ValueError("temperature and sinkhorn_epsilon must be positive")
+    encoder_hidden_dims: tuple[int, ...] = ranged((128, 64), ">= 1")
+    target_hidden_dims: tuple[int, ...] = ranged((128, 64), ">= 1")
+    latent_dim: int = ranged(16, ">= 1")
+    num_prototypes: int = ranged(32, ">= 2")
+    temperature: float = ranged(3.0, "> 0")
+    sinkhorn_epsilon: float = ranged(0.05, "> 0")
+    sinkhorn_iterations: int = ranged(3, ">= 1")
+    velocity_coef: float = ranged(1.0, ">= 0")
+    swap_coef: float = ranged(1.0, ">= 0")
+    learning_rate: float | None = ranged(1e-3, "(0, 1]")
+    max_grad_norm: float = ranged(10.0, "> 0")
 
 
 @dataclass
@@ -228,10 +200,6 @@ class AlgorithmConfig:
     implicit: ImplicitConfig = field(default_factory=ImplicitConfig)
     explicit: ExplicitConfig = field(default_factory=ExplicitConfig)
     him: HIMConfig = field(default_factory=HIMConfig)
-
-    def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ValueError(f"unknown method {self.method!r}; choose from {METHODS}")
 
 
 def paper_network() -> NetworkConfig:

@@ -85,7 +85,7 @@ class CampaignState:
                 raise PlanMismatch(f"'{run_dir.state}' is not a readable campaign state ({exc}); "
                                    "pass another RUN_DIR") from exc
             if plan is not None:
-                keys = ("name", "algo", "seed", "num_envs", "terrain", "train_args")
+                keys = ("name", "algo", "seed", "num_envs", "terrain", "train_options")
                 differ = [k for k in keys if getattr(plan, k) != getattr(state.plan, k)]
                 if differ:
                     told = ", ".join(f"{k} {getattr(state.plan, k)!r} (asked {getattr(plan, k)!r})" for k in differ)

@@ -240,7 +240,6 @@ def train(ctx: StepContext) -> str:
     """
     import torch
 
-    from slr_warp.cli.train import build_parser, config_from_args
     from slr_warp.envs.factory import make_env
     from slr_warp.runners import checkpoint as ckpt
     from slr_warp.runners.on_policy_runner import OnPolicyRunner
@@ -256,7 +255,7 @@ def train(ctx: StepContext) -> str:
         ctx.say(f"training: needs ~{setup + first:.0f} s to build and run an iteration, "
                 f"{ctx.budget.left():.0f} s left: next call")
         return "budget"
-    cfg = config_from_args(build_parser().parse_args(plan.train_command(ctx.device)))
+    cfg = plan.train_config()
     start = time.monotonic()
     state = None
     if held:

@@ -76,10 +76,10 @@ def main(argv: list[str] | None = None) -> int:
     if problems:
         print(f"error: the plan cannot run: {problems[0]}", file=sys.stderr)
         return 2
-    from slr_warp.cli.train import ConfigError, build_parser as train_parser, config_from_args
+    from slr_warp.runners.config import ConfigError
 
-    try:  # the training run's flags are checked before anything is built
-        config_from_args(train_parser().parse_args(state.plan.train_command(args.device)))
+    try:  # the training run's configuration is checked before anything is built
+        state.plan.train_config()
     except ConfigError as exc:
         print(f"error: the plan's training run cannot run: {exc}", file=sys.stderr)
         return 2

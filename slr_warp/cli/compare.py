@@ -63,6 +63,15 @@ class Stopped(Exception):
     """A stop signal ended the comparison: no table is written."""
 
 
+def run_config(algo: str, seed: int, args):
+    """The training configuration of one (method, seed) run (``build_config``; raises ConfigError)."""
+    from slr_warp.runners.config import build_config
+
+    steps = [f"algorithm.ppo.num_steps_per_env={args.steps_per_env}"] if args.steps_per_env is not None else []
+    return build_config(algo, num_envs=args.num_envs, seed=seed, terrain=args.terrain, overrides=steps,
+                        max_iterations=args.iterations, save_interval=args.iterations)
+
+
 def train_one(algo: str, seed: int, args, device: str, run_dir: Path, stop=None) -> tuple[Path, list[dict[str, float]]]:
     """Train one (method, seed) run; returns its last checkpoint and the logged scalars.
 
@@ -71,14 +80,9 @@ def train_one(algo: str, seed: int, args, device: str, run_dir: Path, stop=None)
     import torch
 
     from slr_warp.envs.factory import make_env
-    from slr_warp.runners.config import train_config
     from slr_warp.runners.on_policy_runner import OnPolicyRunner
 
-    cfg = train_config(algo, num_envs=args.num_envs, seed=seed, terrain=args.terrain)
-    cfg.runner.max_iterations = args.iterations
-    cfg.runner.save_interval = args.iterations
-    if args.steps_per_env is not None:
-        cfg.algorithm.ppo.num_steps_per_env = args.steps_per_env
+    cfg = run_config(algo, seed, args)
     torch.manual_seed(seed)
     runner = OnPolicyRunner(make_env(cfg, device), cfg, run_dir)
     history = runner.learn(args.iterations, stop=stop)
@@ -165,16 +169,15 @@ def main(argv: list[str] | None = None) -> int:
     if not problems and args.final_window > 1:
         problems.append(f"--final-window is a fraction of the iterations, in (0, 1], got {args.final_window}")
     problems += _repeat_problems(args)
-    from slr_warp.algorithms.config import PPOConfig
+    if not problems:
+        from slr_warp.runners.config import ConfigError
 
-    minibatches, steps = PPOConfig.num_mini_batches, args.steps_per_env or PPOConfig.num_steps_per_env
-    if not problems and args.num_envs * steps < minibatches:
-        problems.append(f"a rollout of {args.num_envs * steps} samples (--num-envs x --steps-per-env) cannot fill "
-                        f"PPO's {minibatches} minibatches: raise --num-envs or --steps-per-env")
-    from slr_warp.terrains.config import spec_problem
-
-    if terrain_problem := spec_problem(args.terrain):
-        problems.append(terrain_problem)
+        try:  # every run's configuration, before any of them starts
+            for algo in args.algos:
+                for seed in args.seeds:
+                    run_config(algo, seed, args)
+        except ConfigError as exc:
+            problems.append(str(exc))
     held = sorted(Path(args.out).glob("*_s*/model_*.pt")) if Path(args.out).is_dir() else []
     if held:
         problems.append(f"--out {args.out} already holds runs ({held[0].relative_to(args.out)}, ...): their "

@@ -7,9 +7,9 @@ import sys
 import time
 from pathlib import Path
 
-from slr_warp.checks import number_problems, unwritable
-from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, SPAWNS, TERMINATIONS, validate
-from slr_warp.runners.config import ALGORITHMS, TrainConfig, train_config
+from slr_warp.checks import unwritable
+from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, SPAWNS, TERMINATIONS
+from slr_warp.runners.config import ALGORITHMS, ConfigError, TrainConfig, build_config
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,62 +55,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-class ConfigError(ValueError):
-    """Flags that give no runnable configuration (one line, naming what to change)."""
-
-
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    """The run's configuration from parsed ``train_slr.py`` flags: the method's paper defaults,
-    then the presets, the gains, ``--set`` and the loop flags. Raises :class:`ConfigError` for a
-    configuration that cannot run, before anything is built."""
-    problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--max-iterations": (args.max_iterations, ">=1"),
-                                "--save-interval": (args.save_interval, ">=1")})
-    if problems:
-        raise ConfigError(problems[0])
-    cfg = train_config(args.algo, num_envs=args.num_envs, seed=args.seed, terrain=args.terrain)
-    cfg.env.randomization = RANDOMIZATIONS[args.randomization]()
-    cfg.env.termination = TERMINATIONS[args.termination]()
-    cfg.env.init_state = SPAWNS[args.spawn]()
-    for name, value in CONTROLS[args.control].items():
-        setattr(cfg.env, name, value)
-    for name in ("kp", "kd"):
-        if getattr(args, name) is not None:
-            setattr(cfg.env, name, getattr(args, name))
-    cfg.env.non_colliding_geoms = tuple(args.non_colliding)
-    from slr_warp.cli.overrides import OverrideError, apply_overrides
-
-    try:
-        apply_overrides(cfg, args.overrides)
-    except OverrideError as exc:
-        raise ConfigError(str(exc)) from exc
-    try:
-        validate(cfg.env)
-    except ValueError as exc:
-        raise ConfigError(f"the environment config cannot run: {exc}") from exc
-    from slr_warp.robots.go2 import leg_geoms
-
-    cfg.env.non_colliding_geoms = leg_geoms(cfg.env.non_colliding_geoms)  # saved as geom names
-    if args.max_iterations is not None:
-        cfg.runner.max_iterations = args.max_iterations
-    if args.save_interval is not None:
-        cfg.runner.save_interval = args.save_interval
-    cfg.runner.capture_policy = args.capture_policy
-    cfg.runner.capture_update = args.capture_update
-    from slr_warp.runners.config import config_problems
-
-    problems = config_problems(cfg)
-    if problems:
-        raise ConfigError(problems[0])
-    from slr_warp.terrains.config import spec_problem
-
-    problem = spec_problem(cfg.terrain)
-    samples, minibatches = cfg.env.num_envs * cfg.algorithm.ppo.num_steps_per_env, cfg.algorithm.ppo.num_mini_batches
-    if problem is None and samples < minibatches:
-        problem = (f"a rollout of {samples} samples (--num-envs x algorithm.ppo.num_steps_per_env) cannot fill "
-                   f"{minibatches} minibatches (algorithm.ppo.num_mini_batches)")
-    if problem:
-        raise ConfigError(problem)
-    return cfg
+    """The run's configuration from parsed ``train_slr.py`` flags (:func:`build_config`); raises
+    :class:`ConfigError` for a configuration that cannot run, before anything is built."""
+    return build_config(args.algo, num_envs=args.num_envs, seed=args.seed, terrain=args.terrain,
+                        randomization=args.randomization, control=args.control, termination=args.termination,
+                        spawn=args.spawn, kp=args.kp, kd=args.kd, non_colliding=args.non_colliding,
+                        overrides=args.overrides, max_iterations=args.max_iterations,
+                        save_interval=args.save_interval, capture_policy=args.capture_policy,
+                        capture_update=args.capture_update)
 
 
 def memory_problem(cfg: TrainConfig, device: str) -> str | None:

@@ -15,6 +15,7 @@ from typing import Literal
 
 import numpy as np
 
+from slr_warp.config_fields import checked, config_problems, ranged
 from slr_warp.kernels.reward_terms import REWARD_TERMS
 from slr_warp.kernels.reward_terms import TERMS as REWARD_TABLE
 from slr_warp.robots import go2
@@ -32,13 +33,13 @@ def _enabled_terms(self) -> tuple[str, ...]:
 
 RewardConfig = dataclasses.make_dataclass(
     "RewardConfig",
-    [(t.name, float, dataclasses.field(default=t.weight)) for t in REWARD_TABLE] + [
+    [(t.name, float, ranged(t.weight, "any")) for t in REWARD_TABLE] + [
         # shaping scale sigma of both tracking terms [m^2/s^2 resp. rad^2/s^2]
-        ("tracking_sigma", float, dataclasses.field(default=0.25)),
+        ("tracking_sigma", float, ranged(0.25, "> 0", "the tracking terms' shaping scale")),
         # desired base height above the local terrain [m] (released code; the paper gives no number)
-        ("base_height_target", float, dataclasses.field(default=0.32)),
+        ("base_height_target", float, ranged(0.32, "> 0")),
         # desired foot z in the base frame [m] (released code; negative: below the base)
-        ("foot_clearance_target", float, dataclasses.field(default=-0.22)),
+        ("foot_clearance_target", float, ranged(-0.22, "any")),
         # clip each step's total reward at 0, as the released code does (legged_gym's
         # only_positive_rewards) and the paper's curves come from; False: the plain sum of Table A1
         ("only_positive_rewards", bool, dataclasses.field(default=True)),
@@ -77,21 +78,33 @@ class CommandConfig:
     noise's penalties under the only-positive clip; wide commands do not (docs/experiments/2026-12-15-command-range.md).
     """
 
-    resample_time_s: float = 10.0
-    lin_vel_x: tuple[float, float] = (-0.5, 0.5)
-    lin_vel_y: tuple[float, float] = (-0.5, 0.5)
-    ang_vel_yaw: tuple[float, float] = (-1.0, 1.0)
-    heading: tuple[float, float] = (-math.pi, math.pi)
+    resample_time_s: float = ranged(10.0, "> 0")
+    lin_vel_x: tuple[float, float] = ranged((-0.5, 0.5), "any", ordered=True)
+    lin_vel_y: tuple[float, float] = ranged((-0.5, 0.5), "any", ordered=True)
+    ang_vel_yaw: tuple[float, float] = ranged((-1.0, 1.0), "any", ordered=True)
+    heading: tuple[float, float] = ranged((-math.pi, math.pi), "any", ordered=True)
     heading_mode: bool = True
-    heading_gain: float = 0.5
-    yaw_rate_limit: float = 1.0
+    heading_gain: float = ranged(0.5, ">= 0")
+    yaw_rate_limit: float = ranged(1.0, "> 0")
     # Planar commands with a norm below this are set to zero (standing still is a task too).
-    min_lin_vel_norm: float = 0.2
+    min_lin_vel_norm: float = ranged(0.2, ">= 0")
     curriculum: bool = True
-    curriculum_max_lin_vel_x: tuple[float, float] = (-1.0, 1.5)
-    curriculum_max_lin_vel_y: tuple[float, float] = (-1.0, 1.0)
-    curriculum_step: float = 0.1
-    curriculum_threshold: float = 0.8
+    curriculum_max_lin_vel_x: tuple[float, float] = ranged((-1.0, 1.5), "any", ordered=True)
+    curriculum_max_lin_vel_y: tuple[float, float] = ranged((-1.0, 1.0), "any", ordered=True)
+    curriculum_step: float = ranged(0.1, "> 0")
+    curriculum_threshold: float = ranged(0.8, "(0, 1]")
+
+    def relation_problems(self, prefix: str) -> list[str]:
+        """The curriculum's limits hold zero and the starting ranges."""
+        if not self.curriculum:
+            return []
+        for name in ("lin_vel_x", "lin_vel_y"):
+            lo, hi = getattr(self, name)
+            top_lo, top_hi = getattr(self, f"curriculum_max_{name}")
+            if not (top_lo <= min(lo, 0.0) and max(hi, 0.0) <= top_hi):
+                return [f"{prefix}curriculum_max_{name} ({top_lo}, {top_hi}) must contain zero and the starting "
+                        f"range {prefix}{name} ({lo}, {hi}); widen it or set {prefix}curriculum = False"]
+        return []
 
 
 @dataclass
@@ -103,18 +116,18 @@ class ObservationConfig:
     units, added after scaling.
     """
 
-    ang_vel_scale: float = 0.25
-    lin_vel_cmd_scale: float = 2.0
-    yaw_cmd_scale: float = 0.25
-    joint_pos_scale: float = 1.0
-    joint_vel_scale: float = 0.05
-    history_length: int = 10
-    clip: float = 100.0
+    ang_vel_scale: float = ranged(0.25, "> 0")
+    lin_vel_cmd_scale: float = ranged(2.0, "> 0")
+    yaw_cmd_scale: float = ranged(0.25, "> 0")
+    joint_pos_scale: float = ranged(1.0, "> 0")
+    joint_vel_scale: float = ranged(0.05, "> 0")
+    history_length: int = ranged(10, ">= 1")
+    clip: float = ranged(100.0, "> 0", "the observation clip")
     add_noise: bool = True
-    noise_ang_vel: float = 0.2
-    noise_gravity: float = 0.05
-    noise_joint_pos: float = 0.01
-    noise_joint_vel: float = 0.075
+    noise_ang_vel: float = ranged(0.2, ">= 0")
+    noise_gravity: float = ranged(0.05, ">= 0")
+    noise_joint_pos: float = ranged(0.01, ">= 0")
+    noise_joint_vel: float = ranged(0.075, ">= 0")
 
 
 @dataclass
@@ -131,9 +144,9 @@ class TerminationConfig:
     """
 
     base_contact: bool = True
-    max_tilt_rad: float = 1.0
-    max_joint_speed: float = 1000.0
-    max_base_speed: float = 100.0
+    max_tilt_rad: float = ranged(1.0, "(0, pi]", "the base tilt that ends an episode [rad]")
+    max_joint_speed: float = ranged(1000.0, "> 0")
+    max_base_speed: float = ranged(100.0, "> 0")
 
 
 @dataclass
@@ -141,19 +154,20 @@ class InitStateConfig:
     """Initial state at reset: upright, at a uniform yaw, by default (see :func:`released_init_state`
     for the released code's random orientation)."""
 
-    spawn_height: float = 0.42
+    # Base height above the terrain at reset [m].
+    spawn_height: float = ranged(0.42, "> 0")
     # Extra base height uniform in [0, spawn_height_jitter] m.
-    spawn_height_jitter: float = 0.0
+    spawn_height_jitter: float = ranged(0.0, ">= 0")
     # Uniform factor on the default joint positions (paper table A2: [0.5, 1.5]).
-    joint_pos_factor: tuple[float, float] = (0.5, 1.5)
+    joint_pos_factor: tuple[float, float] = ranged((0.5, 1.5), ">= 0", ordered=True)
     randomize_yaw: bool = True
     # An orientation uniform over all rotations in place of the upright, yawed spawn.
     random_orientation: bool = False
     # Uniform xy offset around the spawn origin, metres.
-    xy_offset: float = 1.0
+    xy_offset: float = ranged(1.0, ">= 0")
     # Uniform base linear / angular velocity at reset, m/s and rad/s.
-    base_lin_vel: float = 0.5
-    base_ang_vel: float = 0.5
+    base_lin_vel: float = ranged(0.5, ">= 0")
+    base_ang_vel: float = ranged(0.5, ">= 0")
 
 
 @dataclass
@@ -167,45 +181,59 @@ class RandomizationConfig:
     """
 
     trunk_mass: bool = True
-    trunk_mass_factor: tuple[float, float] = (0.8, 1.2)
+    trunk_mass_factor: tuple[float, float] = ranged((0.8, 1.2), "> 0", ordered=True)
     link_mass: bool = True
-    link_mass_factor: tuple[float, float] = (0.8, 1.2)
+    link_mass_factor: tuple[float, float] = ranged((0.8, 1.2), "> 0", ordered=True)
     com_offset: bool = True
     # Trunk CoM shift per axis [m] (paper 0.1; released code 0.05).
-    com_offset_range: tuple[float, float] = (-0.1, 0.1)
+    com_offset_range: tuple[float, float] = ranged((-0.1, 0.1), "any", ordered=True)
     payload: bool = True
-    payload_mass: tuple[float, float] = (-1.0, 3.0)
+    # Mass added to the trunk [kg]; the trunk must keep more than 10% of its mass (see relation_problems).
+    payload_mass: tuple[float, float] = ranged((-1.0, 3.0), "any", ordered=True)
     friction: bool = True
-    friction_range: tuple[float, float] = (0.2, 2.75)
+    friction_range: tuple[float, float] = ranged((0.2, 2.75), ">= 0", ordered=True)
     # The drawn mu is the robot's: a contact gets (mu + ground_friction) / 2, PhysX's rule in the paper's
     # setup, so [0.2, 2.75] gives contact friction [0.6, 1.875] (docs/experiments/2026-12-16-friction-robot-ground-mean.md).
-    ground_friction: float = 1.0
+    ground_friction: float = ranged(1.0, ">= 0")
     # MuJoCo has no restitution: e_c = (e + ground_restitution) / 2 (PhysX's mean rule) becomes the
     # damping ratio zeta = -ln(e_c) / sqrt(pi^2 + ln(e_c)^2), floored at restitution_min_damping_ratio,
     # because e itself made resting contacts ring (docs/experiments/2026-12-14-restitution-damping-ratio.md).
     restitution: bool = True
-    restitution_range: tuple[float, float] = (0.0, 1.0)
-    ground_restitution: float = 0.0
-    restitution_min_damping_ratio: float = 0.2
+    restitution_range: tuple[float, float] = ranged((0.0, 1.0), "[0, 1]", ordered=True)
+    ground_restitution: float = ranged(0.0, "[0, 1]")
+    restitution_min_damping_ratio: float = ranged(0.2, ">= 0")
     motor_strength: bool = True
-    motor_strength_factor: tuple[float, float] = (0.8, 1.2)
+    motor_strength_factor: tuple[float, float] = ranged((0.8, 1.2), "> 0", ordered=True)
     kp: bool = True
-    kp_factor: tuple[float, float] = (0.8, 1.2)
+    kp_factor: tuple[float, float] = ranged((0.8, 1.2), "> 0", ordered=True)
     kd: bool = True
-    kd_factor: tuple[float, float] = (0.8, 1.2)
-    # System delay in physics steps (paper: [0, 3 dt]); the applied target lags by that many substeps.
+    kd_factor: tuple[float, float] = ranged((0.8, 1.2), "> 0", ordered=True)
+    # System delay in physics steps (paper: [0, 3 dt]); the applied target lags by that many substeps
+    # (at most the env's decimation, see EnvConfig.relation_problems).
     delay: bool = True
-    delay_steps: tuple[int, int] = (0, 3)
+    delay_steps: tuple[int, int] = ranged((0, 3), ">= 0", ordered=True)
     # A trunk force uniform in the range per axis [N], drawn every interval and acting for the duration:
     # the released code's one-step disturbance every 8 policy steps, not a held force (the paper gives
     # only the range; docs/experiments/2026-12-15-external-force-one-step.md).
     external_force: bool = True
-    external_force_range: tuple[float, float] = (-30.0, 30.0)
-    external_force_interval_s: float = 0.16
-    external_force_duration_s: float = 0.005
+    external_force_range: tuple[float, float] = ranged((-30.0, 30.0), "any", ordered=True)
+    external_force_interval_s: float = ranged(0.16, "> 0")
+    external_force_duration_s: float = ranged(0.005, "> 0")
     push: bool = True
-    push_interval_s: float = 15.0
-    push_velocity_xy: float = 1.0
+    push_interval_s: float = ranged(15.0, "> 0")
+    push_velocity_xy: float = ranged(1.0, ">= 0")
+
+    def relation_problems(self, prefix: str) -> list[str]:
+        """A payload that would take the trunk below 10% of its mass (where the kernel clamps it)."""
+        if not self.payload:
+            return []
+        factor = self.trunk_mass_factor[0] if self.trunk_mass else 1.0
+        lightest = factor * go2.BASE_MASS + self.payload_mass[0]
+        if lightest < 0.1 * go2.BASE_MASS:
+            return [f"{prefix}payload_mass {self.payload_mass} would leave the trunk ({go2.BASE_MASS} kg x "
+                    f"trunk_mass_factor {factor:g}) with {lightest:.2f} kg, below 10% of its mass: raise its minimum "
+                    f"above {0.1 * go2.BASE_MASS - factor * go2.BASE_MASS:.2f} kg"]
+        return []
 
 
 def no_randomization() -> RandomizationConfig:
@@ -269,7 +297,11 @@ RANDOMIZATIONS = {
 """Presets accepted by ``--randomization`` and the functions building them."""
 
 
-FOOT_CONTACTS = ("prism", "surface")
+FootContact = Literal["prism", "surface"]
+FOOT_CONTACTS: tuple[str, ...] = typing.get_args(FootContact)
+Integrator = Literal["implicitfast", "implicit", "euler", "rk4", "discrete"]
+"""MuJoCo-Warp's integrators (MuJoCo's names)."""
+Cone = Literal["pyramidal", "elliptic"]
 
 
 @dataclass
@@ -278,23 +310,23 @@ class SolverConfig:
 
     # Contacts are pooled over worlds (nconmax x N); constraint rows are per world, sized above the
     # peaks seen while robots fall (docs/experiments/2026-12-14-solver-buffer-sizes.md).
-    nconmax: int = 32
-    njmax: int = 256
-    iterations: int = 10
-    ls_iterations: int = 20
-    integrator: str = "implicitfast"
-    cone: str = "pyramidal"
+    nconmax: int = ranged(32, ">= 1")
+    njmax: int = ranged(256, ">= 1")
+    iterations: int = ranged(10, ">= 1")
+    ls_iterations: int = ranged(20, ">= 1")
+    integrator: Integrator = "implicitfast"
+    cone: Cone = "pyramidal"
     # Contacts deeper than this many times the robot geom's bounding radius are clamped to that
     # depth (MuJoCo-Warp's heightfield collision now and then reports metre-deep contacts that
     # blow a world up; see kernels/contact_depth.py, docs/experiments/2026-12-14-diverged-worlds.md).
     # 0 turns the clamp off.
-    contact_depth_limit: float = 1.0
+    contact_depth_limit: float = ranged(1.0, ">= 0")
     # How the foot spheres collide with a heightfield terrain (see kernels/foot_contact.py):
     # "prism" = MuJoCo-Warp's own collision (GJK/EPA per terrain prism, up to 4 contacts per foot),
     # "surface" = one contact per foot with the triangulated surface (two in a concave crease),
     # from this project's kernel, which learnt more slowly (docs/experiments/2026-12-18-foot-surface-contact.md).
     # No effect on a plane.
-    foot_contact: str = "prism"
+    foot_contact: FootContact = "prism"
 
 
 CudaStream = Literal["blocking", "non_blocking"]
@@ -305,19 +337,20 @@ CUDA_STREAMS: tuple[str, ...] = typing.get_args(CudaStream)
 class EnvConfig:
     """Go2 environment: N worlds, 50 Hz policy, 200 Hz physics."""
 
-    num_envs: int = 4096
-    seed: int = 1
-    sim_dt: float = 0.005
-    decimation: int = 4
-    episode_length_s: float = 20.0
-    action_scale: float = 0.25
-    action_clip: float = 100.0
-    kp: float = 20.0
-    kd: float = 0.5
+    num_envs: int = ranged(4096, ">= 1")
+    seed: int = ranged(1, "[0, 2147483647]", "a 32-bit seed")
+    sim_dt: float = ranged(0.005, "(0, 0.05]", "the physics step [s]")
+    # Physics steps per policy step: even, since the state double-buffer swaps once per substep.
+    decimation: int = ranged(4, ">= 2")
+    episode_length_s: float = ranged(20.0, "> 0", "the episode length")
+    action_scale: float = ranged(0.25, "> 0")
+    action_clip: float = ranged(100.0, "> 0")
+    kp: float = ranged(20.0, "> 0", "N m/rad")
+    kd: float = ranged(0.5, "> 0", "N m s/rad")
     # The released code's control, not in the paper: the hip (abduction) actions scaled by 0.5 and
     # the joint target built from (1 - w) a_t + w a_{t-1} with w = 0.2 (see CONTROLS).
-    hip_action_scale: float = 1.0
-    action_filter: float = 0.0
+    hip_action_scale: float = ranged(1.0, "> 0", "1: the paper, 0.5: the released code")
+    action_filter: float = ranged(0.0, "[0, 1)", "the weight of a_(t-1)")
     use_cuda_graph: bool = True
     # The CUDA stream that Warp and torch share (see slr_warp/envs/device.py): "blocking" = Warp's
     # own stream (it synchronises with the legacy default stream), "non_blocking" = a stream made
@@ -330,7 +363,7 @@ class EnvConfig:
     # Leg geoms that collide with nothing (groups "hips", "thighs", "calves" or geom names of
     # assets/go2/go2.xml): fewer robot-terrain pairs in MuJoCo-Warp's narrowphase. Every geom
     # collides by default, as in the paper's simulator.
-    non_colliding_geoms: tuple[str, ...] = ()
+    non_colliding_geoms: tuple[str, ...] = checked((), lambda names: _geom_problem(names))
     commands: CommandConfig = field(default_factory=CommandConfig)
     observations: ObservationConfig = field(default_factory=ObservationConfig)
     termination: TerminationConfig = field(default_factory=TerminationConfig)
@@ -338,6 +371,27 @@ class EnvConfig:
     solver: SolverConfig = field(default_factory=SolverConfig)
     rewards: RewardConfig = field(default_factory=paper_rewards)
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+
+    def relation_problems(self, prefix: str) -> list[str]:
+        """Relations between fields of different sections that a run needs."""
+        r, p = self.randomization, prefix
+        if self.decimation % 2:
+            return [f"{p}decimation must be even: the state double-buffer swaps once per substep, got {self.decimation}"]
+        if self.action_filter > 0.0 and self.observations.clip < self.action_clip:
+            return [f"the action filter reads a_(t-1) from the observation: {p}observations.clip "
+                    f"({self.observations.clip}) must be >= {p}action_clip ({self.action_clip})"]
+        if self.init_state.random_orientation and self.termination.max_tilt_rad < math.pi:
+            share = (1.0 + math.cos(self.termination.max_tilt_rad)) / 2.0
+            return [f"a random initial orientation tilts {share:.0%} of the robots past {p}termination.max_tilt_rad "
+                    f"({self.termination.max_tilt_rad:g}), which ends their episodes at once: use --termination "
+                    "released (or raise max_tilt_rad to pi)"]
+        if r.delay_steps[1] > self.decimation:
+            return [f"{p}randomization.delay_steps {r.delay_steps} must lie in [0, decimation={self.decimation}]"]
+        if r.external_force_duration_s > max(r.external_force_interval_s, self.sim_dt):
+            return [f"{p}randomization.external_force_duration_s {r.external_force_duration_s} must be at most "
+                    f"external_force_interval_s ({r.external_force_interval_s}); it is rounded to whole physics "
+                    f"steps of {self.sim_dt} s"]
+        return []
 
     @property
     def policy_dt(self) -> float:
@@ -383,81 +437,17 @@ def go2_eval_env(cfg: EnvConfig) -> EnvConfig:
     return out
 
 
-def validate(cfg: EnvConfig) -> None:
-    """Raise ValueError with a hint when ``cfg`` cannot run."""
-    if cfg.num_envs < 1:
-        raise ValueError(f"num_envs must be >= 1, got {cfg.num_envs}")
-    if cfg.sim_dt <= 0.0 or cfg.decimation < 1:
-        raise ValueError(f"sim_dt must be > 0 and decimation >= 1, got {cfg.sim_dt}, {cfg.decimation}")
-    if cfg.decimation % 2:
-        raise ValueError("decimation must be even: the state double-buffer swaps once per substep")
-    if not (0.0 < cfg.kp < math.inf and 0.0 < cfg.kd < math.inf):
-        raise ValueError(f"kp and kd must be finite and > 0 (N m/rad, N m s/rad), got {cfg.kp}, {cfg.kd}")
-    if not cfg.hip_action_scale > 0.0:
-        raise ValueError(
-            f"hip_action_scale must be > 0 (1: the paper, 0.5: the released code), got {cfg.hip_action_scale}"
-        )
-    if not 0.0 <= cfg.action_filter < 1.0:
-        raise ValueError(
-            f"action_filter (the weight of a_(t-1)) must lie in [0, 1), got {cfg.action_filter}"
-        )
-    if cfg.action_filter > 0.0 and cfg.observations.clip < cfg.action_clip:
-        raise ValueError(
-            f"the action filter reads a_(t-1) from the observation: observations.clip ({cfg.observations.clip}) "
-            f"must be >= action_clip ({cfg.action_clip})"
-        )
-    if cfg.observations.history_length < 1:
-        raise ValueError("observations.history_length must be >= 1")
-    if not cfg.init_state.spawn_height_jitter >= 0.0:
-        raise ValueError(f"init_state.spawn_height_jitter must be >= 0 m, got {cfg.init_state.spawn_height_jitter}")
-    if cfg.init_state.random_orientation and cfg.termination.max_tilt_rad < math.pi:
-        share = (1.0 + math.cos(cfg.termination.max_tilt_rad)) / 2.0
-        raise ValueError(
-            f"a random initial orientation tilts {share:.0%} of the robots past termination.max_tilt_rad "
-            f"({cfg.termination.max_tilt_rad:g}), which ends their episodes at once: use --termination released "
-            "(or raise max_tilt_rad to pi)"
-        )
+def _geom_problem(names: tuple[str, ...]) -> str | None:
     try:
-        go2.leg_geoms(cfg.non_colliding_geoms)
+        go2.leg_geoms(names)
     except ValueError as exc:
-        raise ValueError(f"non_colliding_geoms: {exc}") from None
-    if cfg.cuda_stream not in CUDA_STREAMS:
-        raise ValueError(f"cuda_stream must be one of {', '.join(CUDA_STREAMS)}, got {cfg.cuda_stream!r}")
-    if cfg.solver.foot_contact not in FOOT_CONTACTS:
-        raise ValueError(f"solver.foot_contact must be one of {', '.join(FOOT_CONTACTS)}, got {cfg.solver.foot_contact!r}")
-    if not cfg.solver.contact_depth_limit >= 0.0:
-        raise ValueError(f"solver.contact_depth_limit must be >= 0 (0 turns the clamp off), got {cfg.solver.contact_depth_limit}")
-    for name in ("lin_vel_x", "lin_vel_y", "ang_vel_yaw", "heading"):
-        lo, hi = getattr(cfg.commands, name)
-        if lo > hi:
-            raise ValueError(f"commands.{name} range ({lo}, {hi}) has min > max")
-    c = cfg.commands
-    if c.curriculum:
-        for name in ("lin_vel_x", "lin_vel_y"):
-            lo, hi = getattr(c, name)
-            top_lo, top_hi = getattr(c, f"curriculum_max_{name}")
-            if not (top_lo <= min(lo, 0.0) and max(hi, 0.0) <= top_hi):
-                raise ValueError(
-                    f"commands.curriculum_max_{name} ({top_lo}, {top_hi}) must contain zero and the starting "
-                    f"range commands.{name} ({lo}, {hi}); widen it or set commands.curriculum = False")
-        if not c.curriculum_step > 0.0 or not 0.0 < c.curriculum_threshold <= 1.0:
-            raise ValueError(
-                f"commands.curriculum_step ({c.curriculum_step}) must be > 0 and commands.curriculum_threshold "
-                f"({c.curriculum_threshold}) within (0, 1]")
-    lo, hi = cfg.init_state.joint_pos_factor
-    if lo > hi or lo < 0.0:
-        raise ValueError(f"init_state.joint_pos_factor ({lo}, {hi}) must satisfy 0 <= min <= max")
-    r = cfg.randomization
-    for f in dataclasses.fields(r):
-        value = getattr(r, f.name)
-        if isinstance(value, tuple) and value[0] > value[1]:
-            raise ValueError(f"randomization.{f.name} range {value} has min > max")
-    if r.delay_steps[0] < 0 or r.delay_steps[1] > cfg.decimation:
-        raise ValueError(f"randomization.delay_steps {r.delay_steps} must lie in [0, decimation={cfg.decimation}]")
-    if not 0.0 < r.external_force_duration_s <= max(r.external_force_interval_s, cfg.sim_dt):
-        raise ValueError(
-            f"randomization.external_force_duration_s {r.external_force_duration_s} must be > 0 and at most "
-            f"external_force_interval_s ({r.external_force_interval_s}); it is rounded to whole physics steps "
-            f"of {cfg.sim_dt} s")
-    if min(r.friction_range[0], r.ground_friction, r.restitution_range[0]) < 0.0 or r.restitution_range[1] > 1.0:
-        raise ValueError("randomization: friction must be >= 0 and restitution within [0, 1]")
+        return str(exc)
+    return None
+
+
+def validate(cfg: EnvConfig) -> None:
+    """Raise ValueError with the first reason why ``cfg`` cannot run (its declared ranges and
+    relations, :func:`slr_warp.config_fields.config_problems`)."""
+    problems = config_problems(cfg)
+    if problems:
+        raise ValueError(problems[0])

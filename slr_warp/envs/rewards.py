@@ -37,8 +37,6 @@ class RewardComputer:
 
     def __init__(self, config: RewardConfig, num_envs: int, inputs: dict[str, wp.array], *, dt_policy: float,
                  joint_acc_dt: float | None = None, device: wp.DeviceLike = None):
-        if config.tracking_sigma <= 0.0:
-            raise ValueError(f"tracking_sigma must be > 0, got {config.tracking_sigma}")
         joint_acc_dt = dt_policy if joint_acc_dt is None else joint_acc_dt
         if not (dt_policy > 0.0 and joint_acc_dt > 0.0):
             raise ValueError(f"dt_policy and joint_acc_dt must be > 0 s, got {dt_policy}, {joint_acc_dt}")

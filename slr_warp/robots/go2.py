@@ -18,7 +18,7 @@ __all__ = [
     "FOOT_NAMES", "LEG_GEOM_GROUPS", "leg_geoms", "BASE_NAME", "BASE_COLLISION_NAME", "NUM_JOINTS", "DEFAULT_JOINT_POS",
     "JOINT_LOWER", "JOINT_UPPER", "EFFORT_LIMIT", "VELOCITY_LIMIT", "ARMATURE",
     "JOINT_DAMPING", "KP", "KD", "ACTION_SCALE", "STANDING_HEIGHT", "SPAWN_HEIGHT",
-    "TOTAL_MASS", "FOOT_RADIUS", "FOOT_OFFSET", "FOOT_FRICTION", "BODY_FRICTION",
+    "TOTAL_MASS", "BASE_MASS", "FOOT_RADIUS", "FOOT_OFFSET", "FOOT_FRICTION", "BODY_FRICTION",
     "SIM_DT", "DECIMATION", "SDK_JOINT_NAMES", "SDK_FROM_TREE", "TREE_FROM_SDK",
 ]
 
@@ -167,6 +167,9 @@ SPAWN_HEIGHT = 0.42
 
 TOTAL_MASS = 15.205
 """Sum of body masses (kg): base 6.921 + 4 x (hip 0.678 + thigh 1.152 + calf 0.241)."""
+
+BASE_MASS = 6.921
+"""Mass of the base (trunk) body (kg), which the payload randomisation adds to."""
 
 FOOT_RADIUS = 0.022
 """Foot sphere radius (m)."""

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import types
 import typing
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,7 +22,9 @@ from slr_warp.algorithms.config import (
     slr_with_explicit,
     slr_with_implicit,
 )
+from slr_warp.config_fields import checked, config_problems as field_problems, one_of, ranged, text
 from slr_warp.envs.config import EnvConfig, go2_env
+from slr_warp.terrains.config import spec_problem
 
 ALGORITHMS = {
     "slr": slr_paper,
@@ -43,9 +45,9 @@ ALGORITHMS = {
 class RunnerConfig:
     """Loop length, logging and checkpoints (rsl_rl-style defaults; the paper trains 6000 iterations)."""
 
-    max_iterations: int = 6000
-    save_interval: int = 100
-    experiment: str = "go2_slr"
+    max_iterations: int = ranged(6000, ">= 1")
+    save_interval: int = ranged(100, ">= 1")
+    experiment: str = text("go2_slr")
     # replay the rollout's policy inference as a CUDA graph (CUDA only; a failed capture raises)
     capture_policy: bool = False
     # replay each PPO minibatch step as a CUDA graph (CUDA, one process; a failed capture raises)
@@ -59,12 +61,23 @@ class RunnerConfig:
 class TrainConfig:
     """Everything that defines a run. ``terrain`` is "plane" or a terrain spec (see --terrain)."""
 
-    algo: str = "slr"
-    seed: int = 1
-    terrain: str = "rough"
+    algo: str = one_of("slr", ALGORITHMS)
+    seed: int = ranged(1, "[0, 2147483647]", "a 32-bit seed")
+    terrain: str = checked("rough", spec_problem)
     env: EnvConfig = field(default_factory=go2_env)
     algorithm: AlgorithmConfig = field(default_factory=slr_paper)
     runner: RunnerConfig = field(default_factory=RunnerConfig)
+
+    def relation_problems(self, prefix: str = "") -> list[str]:
+        """What the sections need of each other."""
+        ppo = self.algorithm.ppo
+        samples = self.env.num_envs * ppo.num_steps_per_env
+        if samples < ppo.num_mini_batches:
+            return [f"a rollout of {samples} samples (--num-envs x algorithm.ppo.num_steps_per_env) cannot fill "
+                    f"{ppo.num_mini_batches} minibatches (algorithm.ppo.num_mini_batches)"]
+        if self.algorithm.privileged.critic_height_scan and not self.env.height_scan:
+            return ["algorithm.privileged.critic_height_scan needs the env's height scan: set env.height_scan = true"]
+        return []
 
 
 def train_config(algo: str = "slr", num_envs: int = 4096, seed: int = 1, terrain: str = "rough") -> TrainConfig:
@@ -75,6 +88,61 @@ def train_config(algo: str = "slr", num_envs: int = 4096, seed: int = 1, terrain
     env = go2_env(num_envs=num_envs, seed=seed)
     env.height_scan = algorithm.privileged.critic_height_scan  # the env measures what the critic reads
     return TrainConfig(algo=algo, seed=seed, terrain=terrain, env=env, algorithm=algorithm)
+
+
+class ConfigError(ValueError):
+    """Settings that give no runnable configuration (one line, naming what to change)."""
+
+
+FLAG_NAMES = {"algo": "--algo", "seed": "--seed", "env.seed": "--seed", "terrain": "--terrain",
+              "env.num_envs": "--num-envs", "env.kp": "--kp", "env.kd": "--kd",
+              "env.non_colliding_geoms": "--non-colliding", "runner.max_iterations": "--max-iterations",
+              "runner.save_interval": "--save-interval"}
+"""Keys set by :func:`build_config`'s own arguments, named in messages as ``train_slr.py``'s flags."""
+
+
+def build_config(algo: str = "slr", *, num_envs: int = 4096, seed: int = 1, terrain: str = "rough",
+                 randomization: str = "paper", control: str = "paper", termination: str = "paper",
+                 spawn: str = "paper", kp: float | None = None, kd: float | None = None,
+                 non_colliding: Sequence[str] = (), overrides: Sequence[str] = (),
+                 max_iterations: int | None = None, save_interval: int | None = None,
+                 capture_policy: bool = False, capture_update: bool = False) -> TrainConfig:
+    """A run's configuration, the way every command builds one (``train_slr.py``'s flags by name):
+    method ``algo``'s paper defaults, then the presets ``randomization``, ``control``,
+    ``termination`` and ``spawn`` (``envs.config``), the gains, the leg geoms that collide with
+    nothing, the ``--set`` items ``overrides`` (``"KEY=VALUE"``) and the loop settings (None: the
+    default). The result is checked whole against every field's declared range and the sections'
+    relations. Raises :class:`ConfigError` with the first problem, naming the flag or key."""
+    from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, SPAWNS, TERMINATIONS
+    from slr_warp.robots.go2 import leg_geoms
+    from slr_warp.runners.overrides import OverrideError, apply_overrides
+
+    for flag, name, presets in (("--algo", algo, ALGORITHMS), ("--randomization", randomization, RANDOMIZATIONS),
+                                ("--control", control, CONTROLS), ("--termination", termination, TERMINATIONS),
+                                ("--spawn", spawn, SPAWNS)):
+        if name not in presets:
+            raise ConfigError(f"unknown {flag} {name!r}: use one of {', '.join(presets)}")
+    cfg = train_config(algo, num_envs=num_envs, seed=seed, terrain=terrain)
+    cfg.env.randomization = RANDOMIZATIONS[randomization]()
+    cfg.env.termination = TERMINATIONS[termination]()
+    cfg.env.init_state = SPAWNS[spawn]()
+    for name, value in CONTROLS[control].items():
+        setattr(cfg.env, name, value)
+    cfg.env.kp = cfg.env.kp if kp is None else kp
+    cfg.env.kd = cfg.env.kd if kd is None else kd
+    cfg.env.non_colliding_geoms = tuple(non_colliding)
+    try:
+        apply_overrides(cfg, overrides)
+    except OverrideError as exc:
+        raise ConfigError(str(exc)) from None
+    cfg.runner.max_iterations = cfg.runner.max_iterations if max_iterations is None else max_iterations
+    cfg.runner.save_interval = cfg.runner.save_interval if save_interval is None else save_interval
+    cfg.runner.capture_policy, cfg.runner.capture_update = capture_policy, capture_update
+    problems = config_problems(cfg, FLAG_NAMES)
+    if problems:
+        raise ConfigError(problems[0])
+    cfg.env.non_colliding_geoms = leg_geoms(cfg.env.non_colliding_geoms)  # saved as geom names
+    return cfg
 
 
 def to_dict(cfg: Any) -> dict:
@@ -143,58 +211,12 @@ def _brief(value, limit: int = 80) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
-FLOAT32_MAX = 3.4028234663852886e38
-
-# (dotted key, rule, why): ranges a run needs that the dataclasses' types cannot say
-RANGE_RULES = (
-    ("algorithm.ppo.gamma", "(0, 1]", "the discount"),
-    ("algorithm.ppo.lam", "(0, 1]", "the GAE lambda"),
-    ("algorithm.ppo.clip_param", "> 0", "the PPO clip"),
-    ("algorithm.ppo.max_grad_norm", "> 0", "the gradient-norm clip (0 would stop all learning)"),
-    ("algorithm.ppo.desired_kl", "> 0", "the adaptive learning rate's KL target"),
-    ("algorithm.ppo.adam_eps", "> 0", "Adam's epsilon"),
-    ("algorithm.ppo.value_loss_coef", ">= 0", "the value-loss weight"),
-    ("env.rewards.tracking_sigma", "> 0", "the tracking terms' shaping scale"),
-    ("env.observations.clip", "> 0", "the observation clip"),
-    ("env.episode_length_s", "> 0", "the episode length"),
-)
-
-
-def _check(value: float, rule: str) -> bool:
-    if rule == "(0, 1]":
-        return 0.0 < value <= 1.0
-    if rule == "> 0":
-        return value > 0.0
-    return value >= 0.0
-
-
-def _floats(obj, prefix: str = ""):
-    """(dotted key, value) of every float in a nested config dataclass (tuples included)."""
-    for f in dataclasses.fields(obj):
-        value, key = getattr(obj, f.name), f"{prefix}{f.name}"
-        if dataclasses.is_dataclass(value):
-            yield from _floats(value, key + ".")
-        elif isinstance(value, float):
-            yield key, value
-        elif isinstance(value, tuple):
-            for i, item in enumerate(value):
-                if isinstance(item, float):
-                    yield f"{key}[{i}]", item
-
-
-def config_problems(cfg: TrainConfig) -> list[str]:
-    """What makes ``cfg`` unrunnable before anything is built: a float that is not finite in
-    float32 (the kernels' and networks' precision), or a value outside its range."""
-    problems = [f"{key} = {value!r} is not a finite float32 (|x| <= 3.4e38): it would overflow to inf or NaN "
-                "in the simulation or the networks"
-                for key, value in _floats(cfg) if not math.isfinite(value) or abs(value) > FLOAT32_MAX]
-    for key, rule, what in RANGE_RULES:
-        value = cfg
-        for part in key.split("."):
-            value = getattr(value, part)
-        if not _check(float(value), rule):
-            problems.append(f"{key} ({what}) must be {rule.replace('(0, 1]', 'in (0, 1]')}, got {value!r}")
-    return problems
+def config_problems(cfg: TrainConfig, names: dict[str, str] | None = None) -> list[str]:
+    """What makes ``cfg`` unrunnable before anything is built: a value of the wrong type, outside
+    the range its field declares, a float that is not finite in float32, or sections that do not
+    fit together (:func:`slr_warp.config_fields.config_problems`); ``names`` shows some keys as
+    the flags that set them."""
+    return field_problems(cfg, names=names)
 
 
 def memory_estimate_bytes(cfg: TrainConfig) -> int:

@@ -4,7 +4,9 @@ Keys are the dotted paths of ``config.json`` (``env.randomization.friction_range
 ``algorithm.ppo.learning_rate``); a value is read as its field's type: ``true`` / ``false`` for
 switches, a number, a name from the field's choices, comma-separated items for a range or list
 (``0.2,1.25``), ``none`` for a field that may be empty. Fields that have a flag of their own
-(``--num-envs``, ``--seed``, ``--kp``, ...) are refused with the flag's name.
+(``--num-envs``, ``--seed``, ``--kp``, ...) are refused with the flag's name. Only the types are
+read here; the values' ranges are checked with the whole config
+(:func:`slr_warp.runners.config.build_config`).
 """
 
 from __future__ import annotations
@@ -123,7 +125,7 @@ def apply_overrides(cfg: Any, items: Sequence[str]) -> dict[str, Any]:
 
     Returns ``{key: value}`` as set. Raises OverrideError naming the item on a missing ``=``, a
     key that is no field (with the nearest keys), a section instead of a field, a key owned by a
-    flag, a key given twice, or a value its field's type cannot take.
+    flag, a key given twice, or a value its field's type cannot take (a range is not checked here).
     """
     done: dict[str, Any] = {}
     for item in items:
@@ -144,12 +146,6 @@ def apply_overrides(cfg: Any, items: Sequence[str]) -> dict[str, Any]:
             example = leaf_keys(current, f"{key}.")[0]
             raise OverrideError(f"--set {key}: is a section, not a value; set one of its keys, e.g. {example}")
         value = parse_value(text, typing.get_type_hints(type(section))[name], key)
-        setattr(section, name, value)
-        check = getattr(section, "__post_init__", None)  # the section's own checks, as at construction
-        if check is not None:
-            try:
-                check()
-            except ValueError as exc:
-                raise OverrideError(f"--set {key}: {exc}") from None
+        setattr(section, name, value)  # its range is checked with the whole config (build_config)
         done[key] = value
     return done
