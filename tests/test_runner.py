@@ -163,7 +163,7 @@ def test_cli_counts_must_be_positive_and_runs_are_not_overwritten(tmp_path, caps
     assert train_main(base + ["--max-iterations", "1", "--log-dir", str(run)]) == 0
     before = (run / "model_1.pt").read_bytes()
     assert train_main(base + ["--max-iterations", "1", "--log-dir", str(run), "--algo", "ppo"]) == 2
-    assert "already holds a run's checkpoints (model_1.pt" in capsys.readouterr().err
+    assert "already holds a run (config.json, model_1.pt)" in capsys.readouterr().err
     assert (run / "model_1.pt").read_bytes() == before
     blocker = tmp_path / "file"
     blocker.write_text("")

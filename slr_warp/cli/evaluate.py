@@ -12,6 +12,7 @@ import argparse
 import json
 import math
 import sys
+import zipfile
 from pathlib import Path
 
 
@@ -293,7 +294,23 @@ def _velocity_problems(args: argparse.Namespace) -> list[str]:
 def _checkpoint_problems(args: argparse.Namespace) -> list[str]:
     from slr_warp.checks import input_problems
 
-    return input_problems(_inputs(args.checkpoint, "checkpoint"), want="torch file")
+    named = _inputs(args.checkpoint, "checkpoint")
+    return input_problems(named, want="torch file") or _readable(named.values())
+
+
+def _readable(paths) -> list[str]:
+    """Each training checkpoint among ``paths`` read whole (checksums, finite weights, its config),
+    before any work; exported TorchScript policies are left to their loader."""
+    from slr_warp.evaluation.loading import EvaluationError, is_torchscript, read_checkpoint
+
+    problems = []
+    for path in paths:
+        if not is_torchscript(path):
+            try:
+                read_checkpoint(path)
+            except EvaluationError as exc:
+                problems.append(str(exc))
+    return problems
 
 
 def _terrain_problems(args: argparse.Namespace) -> list[str]:
@@ -329,7 +346,7 @@ def _rollout_problems(args: argparse.Namespace, suffixes: tuple[str, ...], what:
     from slr_warp.evaluation.command_script import parse_segment
     from slr_warp.terrains.config import spec_problem
 
-    problems = input_problems({"policy file": args.policy}, want="torch file")
+    problems = input_problems({"policy file": args.policy}, want="torch file") or _readable([args.policy])
     if args.out and not args.out.lower().endswith(suffixes):
         ending = ", ".join(suffixes[:-1]) + " or " + suffixes[-1]
         problems.append(f"--out {args.out!r}: {what}, give a path ending in {ending}")
@@ -355,6 +372,8 @@ def _sim2sim_problems(args: argparse.Namespace) -> list[str]:
     from slr_warp.checks import input_problems
 
     problems = input_problems({"policy file": args.policy, "--metadata": args.metadata})
+    if not problems and Path(args.policy).suffix != ".onnx" and zipfile.is_zipfile(args.policy):
+        problems = _readable([args.policy])  # a checkpoint is exported first
     try:
         _sim2sim_command(args.command)
     except ValueError as exc:

@@ -86,69 +86,97 @@ def memory_problem(cfg: TrainConfig, device: str) -> str | None:
             f"state), more than {where} {have / gib:.0f} GiB: lower --num-envs")
 
 
-def _later_checkpoints(resume: Path, log_dir: Path) -> str | None:
-    """Why resuming ``resume`` into ``log_dir`` would overwrite checkpoints of later iterations, or None."""
-    from slr_warp.runners.checkpoint import checkpoints_by_iteration
-
-    started = {path.name: it for it, path in checkpoints_by_iteration(resume.parent).items()}.get(resume.name)
-    if started is None:
-        return None
-    later = [path for it, path in checkpoints_by_iteration(log_dir).items() if it > started]
-    if not later:
-        return None
-    return (f"{log_dir} holds later checkpoints ({later[-1].name}): resuming {resume.name} there would overwrite "
-            f"them; pass --log-dir NEW_FOLDER to branch off from {resume.name}, or --resume {later[-1]}")
-
-
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from slr_warp.signals import run_command
+
+    return run_command(lambda stop: _train(args, stop), "train_slr.py")
+
+
+def _error(text: str, code: int = 2) -> int:
+    print(f"error: {text}", file=sys.stderr)
+    return code
+
+
+def _train(args: argparse.Namespace, stop) -> int:
+    """The command after parsing: every check first (config, device, memory, checkpoint, folder),
+    then the run. ``stop``: the command's :class:`~slr_warp.signals.StopSignal`."""
     try:
         cfg = config_from_args(args)
     except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(str(exc))
     from slr_warp.envs.device import start_device
 
     device, problem = start_device(args.device, args.verbose)
     if problem:
-        print(f"error: {problem}", file=sys.stderr)
-        return 2
+        return _error(problem)
     problem = memory_problem(cfg, device)
     if problem:
-        print(f"error: {problem}", file=sys.stderr)
-        return 2
-    if args.resume:
-        log_dir = Path(args.log_dir) if args.log_dir else Path(args.resume).resolve().parent
-        problem = _later_checkpoints(Path(args.resume), log_dir)
-        if problem:
-            print(f"error: {problem}", file=sys.stderr)
-            return 2
-    else:
-        log_dir = Path(args.log_dir or f"runs/{args.algo}_{time.strftime('%Y%m%d_%H%M%S')}")
-        held = sorted(log_dir.glob("model_*.pt")) if log_dir.is_dir() else []
-        if held:
-            print(f"error: --log-dir {log_dir} already holds a run's checkpoints ({held[0].name}, ...): pass "
-                  f"--resume {log_dir}/model_N.pt to continue it, or another --log-dir for a new run", file=sys.stderr)
-            return 2
+        return _error(problem)
     from slr_warp.runners import checkpoint as ckpt
 
     resumed = None
-    if args.resume:  # a missing, foreign or mismatched checkpoint is refused before anything is built
+    if args.resume:  # a missing, damaged, non-finite, foreign or mismatched checkpoint: refused before anything
         try:
             resumed = ckpt.read(Path(args.resume))
             ckpt.check_compatible(resumed, cfg)
+            int(resumed["iteration"])
         except ckpt.CheckpointError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-    problem = unwritable(log_dir, keep=False)  # the runner makes the folder once training starts
+            return _error(str(exc))
+        except (KeyError, TypeError, ValueError):
+            return _error(f"'{args.resume}' stores no iteration: it was not written by slr-warp's trainer")
+        log_dir = Path(args.log_dir) if args.log_dir else Path(args.resume).resolve().parent
+    else:
+        log_dir = Path(args.log_dir or f"runs/{args.algo}_{time.strftime('%Y%m%d_%H%M%S')}")
+    problem = unwritable(log_dir, keep=False)  # the lock makes the folder once everything else is known good
     if problem:
-        print(f"error: cannot write the run to '{log_dir}': {problem}", file=sys.stderr)
-        return 2
-    from slr_warp.envs.factory import TerrainSpecError, make_env
+        return _error(f"cannot write the run to '{log_dir}': {problem}")
     from slr_warp.runners import distributed as dist_mod
-    from slr_warp.runners.on_policy_runner import OnPolicyRunner
 
     distributed, device = dist_mod.from_environment(device)
+    lock = None
+    made = not log_dir.exists()
+    try:
+        problem = None
+        if distributed is None or distributed.is_main:  # rank 0 writes the folder
+            lock, problem = _claim(log_dir, args, resumed, cfg)
+        if distributed is not None:
+            problem = distributed.from_main(problem)
+        if problem:
+            return _error(problem)
+        return _run(args, cfg, device, log_dir, resumed, distributed, stop)
+    finally:
+        if lock is not None:
+            lock.release()
+        if made and log_dir.is_dir() and not any(log_dir.iterdir()):
+            log_dir.rmdir()  # refused or stopped before anything was written: no folder is left
+
+
+def _claim(log_dir: Path, args, resumed, cfg):
+    """(the lock of ``log_dir``, or None; why the run may not write there, or None)."""
+    from slr_warp.runners.run_folder import FolderInUse, RunLock, held_run, resume_problem
+
+    lock = RunLock(log_dir, f"--log-dir {log_dir}")
+    try:
+        lock.acquire()
+    except FolderInUse as exc:
+        return None, str(exc)
+    if resumed is not None:
+        problem = resume_problem(Path(args.resume), int(resumed["iteration"]), resumed["config"], log_dir, cfg)
+    elif held := held_run(log_dir):
+        problem = (f"--log-dir {log_dir} already holds a run ({', '.join(held[:2])}{', ...' if len(held) > 2 else ''}): "
+                   f"pass --resume {log_dir}/model_N.pt to continue it, or another --log-dir for a new run")
+    else:
+        problem = None
+    return lock, problem
+
+
+def _run(args, cfg, device: str, log_dir: Path, resumed, distributed, stop) -> int:
+    """Build the env and the runner, resume, train; the folder is this process's."""
+    from slr_warp.envs.factory import TerrainSpecError, make_env
+    from slr_warp.runners import checkpoint as ckpt
+    from slr_warp.runners.on_policy_runner import OnPolicyRunner
+
     rank = distributed.rank if distributed is not None else 0
     import torch
 
@@ -159,18 +187,13 @@ def main(argv: list[str] | None = None) -> int:
         with compile_notice():
             env = make_env(cfg, device, seed_offset=rank)
     except TerrainSpecError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("stopped while building the environment: nothing was written", file=sys.stderr)
-        return 130
+        return _error(str(exc))
     runner = OnPolicyRunner(env, cfg, log_dir, distributed=distributed)
     if args.resume:
         try:
             runner.load(args.resume, resumed)
         except ckpt.CheckpointError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+            return _error(str(exc))
     remaining = cfg.runner.max_iterations - runner.iteration
     if remaining <= 0:
         print(f"nothing to do: the checkpoint is at iteration {runner.iteration} >= --max-iterations")
@@ -181,18 +204,16 @@ def main(argv: list[str] | None = None) -> int:
             f"training {cfg.algo} on {env.num_envs} envs{ranks} ({device}), terrain {cfg.terrain}, "
             f"iterations {runner.iteration}..{cfg.runner.max_iterations}, logs in {log_dir}"
         )
-    from slr_warp.signals import interrupt_on_stop_signals
     from slr_warp.runners.non_finite import NonFiniteTraining
 
     try:
         # SIGINT / SIGTERM: finish the iteration, checkpoint, exit; a second signal: exit at once
-        with interrupt_on_stop_signals(defer=True) as stop:
+        with stop.deferred():
             runner.learn(remaining, stop=stop)
-    except NonFiniteTraining as exc:
+    except (NonFiniteTraining, OSError) as exc:  # non-finite learning; a full disk, a folder gone
         if distributed is not None:
             distributed.close(synchronize=False)
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return _error(str(exc), 1)
     except BaseException:
         if distributed is not None:
             distributed.close(synchronize=False)

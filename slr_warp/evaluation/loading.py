@@ -31,7 +31,7 @@ ACTION_DIM = 12
 
 __all__ = [
     "EvaluationError", "LoadedActor", "has_latent", "is_torchscript", "load_actor", "load_policy",
-    "require_latent",
+    "read_checkpoint", "require_latent",
 ]
 
 
@@ -55,14 +55,8 @@ def load_policy(checkpoint_path: str | Path, device: str | torch.device = "cpu")
     from slr_warp.algorithms.factory import build_algorithm
 
     path = Path(checkpoint_path)
+    state, cfg = read_checkpoint(path, device)
     try:
-        state = ckpt.read(path, map_location=device)
-    except ckpt.CheckpointError as exc:
-        raise EvaluationError(str(exc)) from exc
-    if not isinstance(state, dict) or "config" not in state or "algorithm" not in state:
-        raise EvaluationError(f"'{path}' is not a slr-warp training checkpoint (no saved config or algorithm)")
-    try:
-        cfg = from_dict(json.loads(state["config"]))
         alg = build_algorithm(cfg.algorithm, OBS_DIM, ACTION_DIM, cfg.env.observations.history_length, device)
         alg.policy.load_state_dict(state["algorithm"]["model"])
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
@@ -70,6 +64,27 @@ def load_policy(checkpoint_path: str | Path, device: str | torch.device = "cpu")
     policy = alg.policy.eval()
     policy.requires_grad_(False)
     return policy, cfg
+
+
+def read_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> tuple[dict, TrainConfig]:
+    """(the checkpoint's contents, its run's config), read whole: its records' checksums, finite
+    weights (:func:`slr_warp.runners.checkpoint.read`) and the saved config.
+
+    Raises:
+        EvaluationError: the file is missing, damaged, non-finite or not a slr-warp training checkpoint.
+    """
+    path = Path(path)
+    try:
+        state = ckpt.read(path, map_location=device)
+    except ckpt.CheckpointError as exc:
+        raise EvaluationError(str(exc)) from exc
+    if "config" not in state or "algorithm" not in state or "model" not in state["algorithm"]:
+        raise EvaluationError(f"'{path}' is not a slr-warp training checkpoint (no saved config or weights)")
+    try:
+        cfg = from_dict(json.loads(state["config"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise EvaluationError(f"'{path}' holds a config that is no run's ({exc})") from exc
+    return state, cfg
 
 
 def has_latent(policy: nn.Module) -> bool:

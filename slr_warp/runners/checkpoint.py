@@ -36,19 +36,33 @@ class CheckpointError(ValueError):
 
 def replace_atomically(path: Path, write) -> None:
     """Call ``write(tmp_path)`` on a temporary file beside ``path``, then rename it over ``path``
-    (readers see the old file or the new one, never a partial one)."""
+    (readers see the old file or the new one, never a partial one). A write that fails (a full
+    disk) raises OSError "cannot write PATH: why", with no temporary file left."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise OSError(f"cannot write {path}: {exc.strerror or exc}") from exc
     os.close(fd)
     try:
         write(tmp)
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; files get the modes open() would give
         os.replace(tmp, path)
-    except BaseException:
+    except OSError as exc:
+        raise OSError(f"cannot write {path}: {exc.strerror or exc}") from exc
+    except RuntimeError as exc:
+        if not any(word in str(exc) for word in _TORCH_WRITE_FAILURES):
+            raise
+        raise OSError(f"cannot write {path}: torch's writer failed ({str(exc).strip().splitlines()[0][:120]}); "
+                      "is the disk full?") from exc
+    finally:
         if os.path.exists(tmp):
             os.remove(tmp)
-        raise
+
+
+_TORCH_WRITE_FAILURES = ("inline_container", "PytorchStreamWriter", "file write failed")
+"""How torch's archive writer words a failed write (a full disk) in the RuntimeError it raises."""
 
 
 def _umask() -> int:
@@ -77,7 +91,10 @@ def write_text_atomic(path: Path, text: str) -> None:
 
 
 def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
-    """Load a checkpoint written by :func:`write_atomic` (tensors and plain containers only)."""
+    """Load a checkpoint written by :func:`write_atomic` (tensors and plain containers only).
+
+    Raises :class:`CheckpointError` (one line) for a missing, foreign or damaged file (every record
+    against its CRC-32) and for non-finite weights or optimiser state."""
     path = Path(path)
     if path.is_dir():
         found = sorted(path.glob("model_*.pt"), key=lambda p: p.stat().st_mtime)
@@ -95,15 +112,23 @@ def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]
             damaged = archive.testzip()  # every record against the CRC-32 torch.save stored with it
         except (zipfile.BadZipFile, OSError, EOFError) as exc:
             damaged = f"the archive ({exc})"
-    if damaged:
-        raise CheckpointError(f"'{path}' is damaged: {damaged} does not match its stored checksum (a corrupt or "
-                              "partly copied file); use another checkpoint of the run")
+    if damaged:  # a record is named inside the archive's folder, which torch.save named after the temporary file
+        record = damaged.split("/", 1)[-1]
+        raise CheckpointError(f"'{path}' is damaged: its record {record} does not match its stored checksum (a "
+                              "corrupt or partly copied file); use another checkpoint of the run")
     try:
         state = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:  # corrupt file, foreign pickle, ...
         raise CheckpointError(f"'{path}' is not a readable slr-warp checkpoint: {exc}") from exc
     if not isinstance(state, dict):
         raise CheckpointError(f"'{path}' holds a {type(state).__name__}, not an slr-warp checkpoint (a dict)")
+    from slr_warp.runners.non_finite import non_finite_entries
+
+    bad = non_finite_entries(state.get("algorithm", {}))
+    if bad:  # a NaN weight would evaluate, export or resume into NaN
+        more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
+        raise CheckpointError(f"'{path}' holds non-finite (NaN or infinite) weights in {', '.join(bad[:3])}{more}: it "
+                              "cannot be evaluated, exported or resumed; use an earlier checkpoint of the run")
     return state
 
 

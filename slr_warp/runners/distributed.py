@@ -51,6 +51,12 @@ class Distributed:
         for tensor in module.state_dict().values():
             dist.broadcast(tensor, src=0)
 
+    def from_main(self, value):
+        """Rank 0's ``value`` (a small picklable object, e.g. why the run cannot start) on every rank."""
+        box = [value]
+        dist.broadcast_object_list(box, src=0)
+        return box[0]
+
     def close(self, synchronize: bool = True) -> None:
         """Leave the process group. ``synchronize`` waits for every rank first: a rank tearing
         down its transport while a peer still uses it can abort the peer (seen with gloo). Pass

@@ -47,6 +47,7 @@ class OnPolicyRunner:
         self._act = None  # the rollout's policy step, captured on first use where enabled
         self._update = None  # the learning phase, its minibatch step captured on first use where enabled
         self.guard = NonFiniteGuard(self.alg)  # a non-finite learning phase is rolled back, never kept
+        self._at_boundary = True  # False while an iteration's rollout and update run
 
     # ------------------------------------------------------------------ logging
     @property
@@ -136,8 +137,14 @@ class OnPolicyRunner:
             if self.is_main:
                 held = ckpt.checkpoints_by_iteration(self.log_dir)
                 newest = f"the newest is {held[max(held)].name}" if held else "none was written"
-                self.console.print(f"stopped at once during iteration {self.iteration + 1}: no checkpoint written "
-                                   f"({newest})")
+                if self._at_boundary and self.iteration in held:
+                    told = f"after iteration {self.iteration}: its checkpoint {held[self.iteration].name} is written"
+                elif self._at_boundary:
+                    told = (f"at the end of iteration {self.iteration}, before its checkpoint was complete: not "
+                            f"written ({newest})")
+                else:
+                    told = f"during iteration {self.iteration + 1}: no checkpoint written ({newest})"
+                self.console.print(f"stopped at once {told}")
         if self.is_main:
             self.writer.flush()
         return history
@@ -145,6 +152,7 @@ class OnPolicyRunner:
     def _loop(self, num_iterations: int, history: list, start: float, first: int, last: int,
               steps_per_iteration: int, after_iteration=None, stop=None) -> None:
         for _ in range(num_iterations):
+            self._at_boundary = False
             t0 = time.perf_counter()
             self.collect()
             self._synchronize()
@@ -153,6 +161,7 @@ class OnPolicyRunner:
             self._synchronize()
             t2 = time.perf_counter()
             self.iteration += 1
+            self._at_boundary = True
             scalars = {f"loss/{k}": v for k, v in losses.items() if k != "lr"}
             scalars["train/learning_rate"] = losses["lr"]
             scalars["train/action_std"] = float(self.alg.policy.action_std.detach().mean())
