@@ -40,7 +40,7 @@ from slr_warp.envs.config import EnvConfig
 from slr_warp.envs.observations import observation_scales
 from slr_warp.envs.pd_control import joint_action_scales
 from slr_warp.robots import go2
-from slr_warp.runners.checkpoint import replace_atomically
+from slr_warp.outputs import replace_atomically
 
 __all__ = [
     "DeployablePolicy", "OBSERVATION_LAYOUT", "ONNX_OPSET", "export_policy", "method_name",

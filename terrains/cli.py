@@ -18,6 +18,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from slr_warp.checks import output_file_problems
+from slr_warp.outputs import Staged, overwrite_problems
+from slr_warp.signals import run_command
 
 from .config import GRID_TYPES, PRESETS, preset, validate_config
 from .mesh import MESH_SUFFIXES, PREVIEW_SUFFIXES
@@ -100,6 +102,10 @@ def _check_suffix(parser, path: str | None, suffixes: tuple[str, ...], what: str
 
 
 def main(argv: list[str] | None = None) -> int:
+    return run_command(lambda stop: _main(argv), "slr-terrain")
+
+
+def _main(argv: list[str] | None) -> int:
     from .generator import generate_terrain
     from .mesh import export_mesh, save_preview
     from .usd_io import write_terrain_usd
@@ -115,10 +121,10 @@ def main(argv: list[str] | None = None) -> int:
     outputs = {flag: Path(path) for flag, path in (("output", args.output), ("--mesh", args.mesh),
                                                    ("--preview", args.preview)) if path}
     problems = output_file_problems(outputs, keep=False)
+    files = {path.resolve(): "slr-terrain" for path in outputs.values()}
+    problems = problems or overwrite_problems(files)  # only a file this command wrote is replaced
     if problems:
         parser.error(problems[0])
-    for path in outputs.values():
-        path.resolve().parent.mkdir(parents=True, exist_ok=True)
 
     start = time.perf_counter()
     terrain = generate_terrain(cfg)
@@ -127,11 +133,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"terrain: {terrain.level_count} x {terrain.column_count} cells (levels x columns), {nx} x {ny} samples, "
           f"x [{x0:g}, {x1:g}] m, y [{y0:g}, {y1:g}] m, z [{terrain.heights.min():.3f}, "
           f"{terrain.heights.max():.3f}] m ({time.perf_counter() - start:.1f} s)")
-    print(f"wrote {write_terrain_usd(terrain, args.output)}")
-    if args.mesh:
-        print(f"wrote {export_mesh(terrain, args.mesh)}")
-    if args.preview:
-        print(f"wrote {save_preview(terrain, args.preview)}")
+    with Staged(files) as staged:  # the files appear together once all are written
+        write_terrain_usd(terrain, staged.path(outputs["output"].resolve()))
+        if args.mesh:
+            export_mesh(terrain, staged.path(outputs["--mesh"].resolve()))
+        if args.preview:
+            save_preview(terrain, staged.path(outputs["--preview"].resolve()))
+    for path in outputs.values():
+        print(f"wrote {path}")
     return 0
 
 

@@ -44,7 +44,7 @@ def imports(name: str, path: Path, known: set[str], module_level_only: bool) -> 
     return found
 
 
-BASE = ("slr_warp.checks", "slr_warp.signals", "slr_warp.paths")
+BASE = ("slr_warp.checks", "slr_warp.signals", "slr_warp.outputs", "slr_warp.config_fields", "slr_warp.paths")
 """Modules below everything else: they import nothing of the project, and anything may import them."""
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from slr_warp.campaign.state import CampaignState
 from slr_warp.runners.checkpoint import checkpoints_by_iteration as checkpoints
-from slr_warp.runners.checkpoint import write_text_atomic
+from slr_warp.outputs import write_text_atomic
 
 __all__ = ["commit_of_checkout", "summarize", "write_summary"]
 

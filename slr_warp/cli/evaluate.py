@@ -3,17 +3,20 @@
 Subcommands: ``velocity`` (LVTE/AVTE, paper Table 1), ``terrain`` (stairs, steps, slopes, curb,
 rough ground), ``latent`` (t-SNE of z on the analysis course), ``curves`` (training curves from
 TensorBoard logs), ``export`` (TorchScript + ONNX + JSON), ``play`` (USD recording) and
-``sim2sim`` (the ONNX policy in plain MuJoCo). Bad input exits with status 2 and a message.
+``sim2sim`` (the ONNX policy in plain MuJoCo). Bad input exits with status 2 and a message,
+before any work (``eval_checks``). A subcommand replaces only files it wrote itself, and its
+outputs appear together once it has finished (:mod:`slr_warp.outputs`); a stop signal leaves
+them as they were ("stopped", status 130 / 143).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
-import zipfile
 from pathlib import Path
+
+from slr_warp.cli.eval_checks import export_dir, export_files, out_dir, sim2sim_command
 
 
 def _common(p: argparse.ArgumentParser, *, checkpoint: bool = True, out_dir: bool = True) -> None:
@@ -115,18 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _out_dir(args: argparse.Namespace, source: str, default: str = "eval") -> Path:
-    return Path(args.out_dir) if args.out_dir else Path(source).resolve().parent / default
-
-
-def _print_report(paths: dict[str, Path], table: str | None = None) -> None:
-    if table:
-        print(table)
-    for kind, path in paths.items():
-        print(f"{kind}: {path}")
-
-
-def _velocity(args: argparse.Namespace) -> None:
+def _velocity(args: argparse.Namespace, staged) -> dict:
     from slr_warp.evaluation.reporting import write_report
     from slr_warp.evaluation.velocity import VelocityProtocol, evaluate_velocity, velocity_table
 
@@ -134,11 +126,12 @@ def _velocity(args: argparse.Namespace) -> None:
                                 commands_per_env=args.commands_per_env, hold_s=args.hold, settle_s=args.settle)
     report = evaluate_velocity(args.checkpoint, protocol, args.device, args.label)
     table = velocity_table(report)
-    _print_report(write_report(_out_dir(args, args.checkpoint[0]), args.name, report, table,
-                               "Velocity tracking (LVTE m^2/s^2, AVTE rad^2/s^2)"), table)
+    folder = out_dir(args, args.checkpoint[0])
+    write_report(staged.folder(folder), args.name, report, table, "Velocity tracking (LVTE m^2/s^2, AVTE rad^2/s^2)")
+    return {"table": table, "json": folder / f"{args.name}.json", "markdown": folder / f"{args.name}.md"}
 
 
-def _terrain(args: argparse.Namespace) -> None:
+def _terrain(args: argparse.Namespace, staged) -> dict:
     from slr_warp.evaluation.reporting import write_report
     from slr_warp.evaluation.terrain_eval import TerrainProtocol, evaluate_terrain, terrain_table
     from slr_warp.evaluation.terrain_suite import parse_track
@@ -148,21 +141,24 @@ def _terrain(args: argparse.Namespace) -> None:
                                spawn_offset=args.spawn_offset, horizontal_scale=args.horizontal_scale, seed=args.seed)
     report = evaluate_terrain(args.checkpoint, protocol, specs, args.device, args.label)
     table = terrain_table(report)
-    _print_report(write_report(_out_dir(args, args.checkpoint), args.name, report, table, "Terrain tests"), table)
+    folder = out_dir(args, args.checkpoint)
+    write_report(staged.folder(folder), args.name, report, table, "Terrain tests")
+    return {"table": table, "json": folder / f"{args.name}.json", "markdown": folder / f"{args.name}.md"}
 
 
-def _latent(args: argparse.Namespace) -> None:
+def _latent(args: argparse.Namespace, staged) -> dict:
     from slr_warp.evaluation.latent import LatentProtocol, analyse_latent
 
     protocol = LatentProtocol(num_envs=args.num_envs, speed=args.speed, time_limit_s=args.time_limit,
                               max_points=args.max_points, perplexity=args.perplexity, seed=args.seed)
-    out_dir = _out_dir(args, args.checkpoint)
-    summary = analyse_latent(args.checkpoint, protocol, out_dir, args.device, args.label, args.name)
-    (out_dir / f"{args.name}.json").write_text(json.dumps(summary, indent=2) + "\n")
-    _print_report({"png": Path(summary["png"]), "npz": Path(summary["npz"]), "json": out_dir / f"{args.name}.json"})
+    folder = out_dir(args, args.checkpoint)
+    summary = analyse_latent(args.checkpoint, protocol, staged.folder(folder), args.device, args.label, args.name)
+    summary.update(png=str(folder / f"{args.name}.png"), npz=str(folder / f"{args.name}.npz"))  # where they go
+    staged.path(folder / f"{args.name}.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return {"png": folder / f"{args.name}.png", "npz": folder / f"{args.name}.npz", "json": folder / f"{args.name}.json"}
 
 
-def _curves(args: argparse.Namespace) -> None:
+def _curves(args: argparse.Namespace, staged) -> dict:
     from slr_warp.evaluation.curves import DEFAULT_TAGS, parse_run_argument, plot_curves, read_run
 
     tags = tuple(args.tags) if args.tags else DEFAULT_TAGS
@@ -176,51 +172,54 @@ def _curves(args: argparse.Namespace) -> None:
     if missing and (args.tags or len(missing) == len(tags)):  # a default tag a run does not log (a plane run's
         # terrain level) is left out of the plot; one asked for by name is an error
         raise ValueError(f"--tags: no run logged {', '.join(missing)} (TensorBoard tags such as "
-                              f"{', '.join(DEFAULT_TAGS)})")
-    summary = plot_curves(runs, out, tags, window=args.smooth)
-    out.with_suffix(".json").write_text(json.dumps(summary, indent=2) + "\n")
-    _print_report({"png": out, "json": out.with_suffix(".json")})
+                         f"{', '.join(DEFAULT_TAGS)})")
+    summary = plot_curves(runs, staged.path(out), tags, window=args.smooth)
+    staged.path(out.with_suffix(".json")).write_text(json.dumps(summary, indent=2) + "\n")
+    return {"png": out, "json": out.with_suffix(".json")}
 
 
-def _export(args: argparse.Namespace) -> None:
+def _export(args: argparse.Namespace, staged) -> dict:
     from slr_warp.evaluation.loading import load_policy
     from slr_warp.export import export_policy
 
     policy, cfg = load_policy(args.checkpoint, "cpu")
-    out_dir = Path(args.out_dir) if args.out_dir else Path(args.checkpoint).resolve().parent / "exported"
-    _print_report(export_policy(policy, cfg.env, out_dir, args.name, raw_actions=args.raw_actions))
+    folder = export_dir(args, args.checkpoint)
+    export_policy(policy, cfg.env, staged.folder(folder), args.name, raw_actions=args.raw_actions)
+    return export_files(folder, args.name)
 
 
-def _play(args: argparse.Namespace) -> None:
+def _play(args: argparse.Namespace, staged) -> dict:
     from slr_warp.evaluation.play import DEFAULT_SCRIPT, parse_segment, record_usd
 
     script = tuple(parse_segment(text) for text in args.command) if args.command else DEFAULT_SCRIPT
-    out = Path(args.out) if args.out else Path(args.policy).resolve().parent / "play.usda"
-    summary = record_usd(args.policy, out, script, args.num_envs, args.terrain, args.device, args.seed, args.spacing)
+    (out,) = staged.files
+    summary = record_usd(args.policy, staged.path(out), script, args.num_envs, args.terrain, args.device, args.seed,
+                         args.spacing)
     print(f"recorded {summary['frames']} frames at {summary['fps']} fps, falls per robot {summary['falls']}")
-    _print_report({"usd": out})
+    return {"usd": out}
 
 
-def _video(args: argparse.Namespace) -> None:
+def _video(args: argparse.Namespace, staged) -> dict:
     from slr_warp.evaluation.play import DEFAULT_SCRIPT, parse_segment
     from slr_warp.evaluation.video import VideoProtocol, record_video
 
     script = tuple(parse_segment(text) for text in args.command) if args.command else DEFAULT_SCRIPT
-    out = Path(args.out) if args.out else Path(args.policy).resolve().parent / "walk.mp4"
+    (out,) = staged.files
     protocol = VideoProtocol(robots=args.robots, width=args.width, height=args.height, fps=args.fps)
-    summary = record_video(args.policy, out, script, protocol, args.terrain, args.device, args.seed)
+    summary = record_video(args.policy, staged.path(out), script, protocol, args.terrain, args.device, args.seed)
     print(f"wrote {summary['frames']} frames at {summary['fps']:g} fps ({summary['size'][0]} x {summary['size'][1]} px), "
           f"falls per robot {summary['falls']}, base moved {', '.join(f'{m:.2f}' for m in summary['base_moved_m'])} m")
-    _print_report({"video": out})
+    return {"video": out}
 
 
-def _sim2sim(args: argparse.Namespace) -> None:
+def _sim2sim(args: argparse.Namespace, staged) -> dict:
     from slr_warp.evaluation.loading import EvaluationError, is_torchscript
     from slr_warp.evaluation.sim2sim import Sim2SimProtocol, run_sim2sim
 
-    command = _sim2sim_command(args.command)
+    command = sim2sim_command(args.command)
     path = Path(args.policy)
     metadata = args.metadata
+    folder = Path(args.out_dir) if args.out_dir else path.resolve().parent
     if path.suffix != ".onnx":
         if is_torchscript(path):
             raise EvaluationError(f"'{path}' is TorchScript: pass the .onnx exported beside it")
@@ -228,36 +227,24 @@ def _sim2sim(args: argparse.Namespace) -> None:
         from slr_warp.export import export_policy
 
         policy, cfg = load_policy(path, "cpu")
-        exported = export_policy(policy, cfg.env, Path(args.out_dir or path.resolve().parent / "exported"))
+        folder = export_dir(args, path)
+        exported = export_policy(policy, cfg.env, staged.folder(folder))
         path, metadata = exported["onnx"], exported["metadata"]
     elif not Path(metadata or path.with_suffix(".json")).is_file():
         raise EvaluationError(
             f"no metadata JSON for '{path}': pass --metadata or keep the exported policy.json beside it"
         )
     result = run_sim2sim(path, Sim2SimProtocol(command=command, duration_s=args.duration), metadata)
-    out_dir = Path(args.out_dir) if args.out_dir else path.resolve().parent
-    out_dir.mkdir(parents=True, exist_ok=True)
-    out = out_dir / "sim2sim.json"
-    out.write_text(json.dumps(result, indent=2) + "\n")
+    staged.path(folder / "sim2sim.json").write_text(json.dumps(result, indent=2) + "\n")
     verdict = "walks" if result["walks"] else ("fell" if result["fell"] else "does not walk far enough")
     print(f"MuJoCo: {verdict}; {result['distance_along_command_m']:.2f} m along the command "
           f"(commanded {result['commanded_distance_m']:.2f} m) in {result['elapsed_s']:.1f} s")
-    _print_report({"json": out})
-
-
-def _sim2sim_command(text: str) -> tuple[float, float, float]:
-    """``--command VX,VY,YAW`` -> three finite floats (ValueError names the flag)."""
-    try:
-        command = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        command = ()
-    if len(command) != 3 or not all(math.isfinite(x) for x in command):
-        raise ValueError(f"--command {text!r}: expected three finite numbers VX,VY,YAW (e.g. 0.5,0,0)")
-    return command
+    return {"json": folder / "sim2sim.json"}
 
 
 COMMANDS = {"velocity": _velocity, "terrain": _terrain, "latent": _latent, "curves": _curves,
             "export": _export, "play": _play, "video": _video, "sim2sim": _sim2sim}
+"""subcommand -> its work: (args, the staged outputs) -> what to print (a table, then kind -> path)."""
 
 
 def _input_errors() -> tuple[type[BaseException], ...]:
@@ -268,145 +255,8 @@ def _input_errors() -> tuple[type[BaseException], ...]:
     return (ValueError, FileNotFoundError, DeviceError)
 
 
-# option -> rule (see slr_warp.checks), for whichever subcommand has it
-NUMBER_RULES = {
-    "num_envs": ">=1", "commands_per_env": ">=1", "hold": ">0", "settle": ">=0", "ranges": ">0", "trials": ">=1",
-    "speed": ">0", "time_limit": ">0", "spawn_offset": ">=0", "horizontal_scale": ">0", "max_points": ">=1",
-    "perplexity": ">0", "smooth": ">=1", "spacing": ">0", "duration": ">0", "robots": ">=1", "width": ">=16",
-    "height": ">=16", "fps": ">=1",
-}
-
-
-def _inputs(paths: str | list[str], what: str) -> dict[str, str]:
-    """One positional input or several ("checkpoint #2") as {name in messages: path}."""
-    if isinstance(paths, str):
-        return {what: paths}
-    return {f"{what} #{i + 1}" if len(paths) > 1 else what: path for i, path in enumerate(paths)}
-
-
-def _velocity_problems(args: argparse.Namespace) -> list[str]:
-    problems = _checkpoint_problems(args)
-    if args.settle >= args.hold:  # both already known to be finite
-        problems.append(f"--settle ({args.settle}) must be shorter than --hold ({args.hold})")
-    return problems
-
-
-def _checkpoint_problems(args: argparse.Namespace) -> list[str]:
-    from slr_warp.checks import input_problems
-
-    named = _inputs(args.checkpoint, "checkpoint")
-    return input_problems(named, want="torch file") or _readable(named.values())
-
-
-def _readable(paths) -> list[str]:
-    """Each training checkpoint among ``paths`` read whole (checksums, finite weights, its config),
-    before any work; exported TorchScript policies are left to their loader."""
-    from slr_warp.evaluation.loading import EvaluationError, is_torchscript, read_checkpoint
-
-    problems = []
-    for path in paths:
-        if not is_torchscript(path):
-            try:
-                read_checkpoint(path)
-            except EvaluationError as exc:
-                problems.append(str(exc))
-    return problems
-
-
-def _terrain_problems(args: argparse.Namespace) -> list[str]:
-    from slr_warp.evaluation.terrain_suite import parse_track
-
-    problems = _checkpoint_problems(args)
-    for text in args.track or ():
-        try:
-            parse_track(text)
-        except ValueError as exc:
-            problems.append(str(exc))
-    return problems
-
-
-def _curves_problems(args: argparse.Namespace) -> list[str]:
-    from slr_warp.checks import input_problems
-    from slr_warp.evaluation.curves import parse_run_argument
-
-    runs = {}
-    for i, text in enumerate(args.runs):
-        label, path = parse_run_argument(text)
-        runs[f"run folder #{i + 1}" + (f" ({label})" if label else "")] = path  # one entry per argument
-    problems = input_problems(runs, want="folder")
-    if Path(args.out).suffix.lower() != ".png":
-        problems.append(f"--out {args.out!r}: the plot is a PNG, give a path ending in .png")
-    return problems
-
-
-def _rollout_problems(args: argparse.Namespace, suffixes: tuple[str, ...], what: str) -> list[str]:
-    """The checks of ``play`` and ``video``: the policy file, ``--out``'s suffix, the terrain, the
-    command segments."""
-    from slr_warp.checks import input_problems
-    from slr_warp.evaluation.command_script import parse_segment
-    from slr_warp.terrains.config import spec_problem
-
-    problems = input_problems({"policy file": args.policy}, want="torch file") or _readable([args.policy])
-    if args.out and not args.out.lower().endswith(suffixes):
-        ending = ", ".join(suffixes[:-1]) + " or " + suffixes[-1]
-        problems.append(f"--out {args.out!r}: {what}, give a path ending in {ending}")
-    if args.terrain != "tests" and (terrain_problem := spec_problem(args.terrain)):
-        problems.append(f"{terrain_problem} (or tests: the terrain-test tracks)")
-    for text in args.command or ():
-        try:
-            parse_segment(text)
-        except ValueError as exc:
-            problems.append(f"--command: {exc}")
-    return problems
-
-
-def _play_problems(args: argparse.Namespace) -> list[str]:
-    return _rollout_problems(args, (".usda", ".usdc", ".usd"), "the recording is a USD file")
-
-
-def _video_problems(args: argparse.Namespace) -> list[str]:
-    return _rollout_problems(args, (".mp4", ".gif"), "the video is written as .mp4 or .gif")
-
-
-def _sim2sim_problems(args: argparse.Namespace) -> list[str]:
-    from slr_warp.checks import input_problems
-
-    problems = input_problems({"policy file": args.policy, "--metadata": args.metadata})
-    if not problems and Path(args.policy).suffix != ".onnx" and zipfile.is_zipfile(args.policy):
-        problems = _readable([args.policy])  # a checkpoint is exported first
-    try:
-        _sim2sim_command(args.command)
-    except ValueError as exc:
-        problems.append(str(exc))
-    return problems
-
-
-# subcommand -> the checks of its inputs and option values
-INPUT_CHECKS = {"velocity": _velocity_problems, "terrain": _terrain_problems, "latent": _checkpoint_problems,
-                "export": _checkpoint_problems, "curves": _curves_problems, "play": _play_problems,
-                "video": _video_problems, "sim2sim": _sim2sim_problems}
-
-
-def _input_problems(args: argparse.Namespace) -> list[str]:
-    """What is wrong with the command line before any work: numbers out of range, then inputs that
-    are not there and option values that cannot be read, then output folders that cannot be
-    written (tested without leaving folders behind)."""
-    from slr_warp.checks import number_problems, output_problems
-
-    values = {"--" + name.replace("_", "-"): (getattr(args, name), rule)
-              for name, rule in NUMBER_RULES.items() if hasattr(args, name)}
-    problems = number_problems(values)
-    if not problems:
-        problems = INPUT_CHECKS[args.subcommand](args)
-    if problems:
-        return problems
-    out = getattr(args, "out", None)
-    return output_problems({"--out-dir": getattr(args, "out_dir", None),
-                            "--out": str(Path(out).resolve().parent) if out else None}, keep=False)
-
-
 def main(argv: list[str] | None = None) -> int:
-    """Parse ``argv`` and run one subcommand; 0 on success, 2 on bad input."""
+    """Parse ``argv`` and run one subcommand; 0 on success, 2 on bad input, 130 / 143 when stopped."""
     try:
         parser = build_parser()
         args, extra = parser.parse_known_args(argv)
@@ -414,28 +264,51 @@ def main(argv: list[str] | None = None) -> int:
             parser.subcommands[args.subcommand].error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
         return int(exc.code or 0)
-    problems = _input_problems(args)
+    from slr_warp.signals import run_command
+
+    return run_command(lambda stop: _evaluate(args), "slr-eval")
+
+
+def _error(problems: list[str]) -> int:
+    for problem in problems:
+        print(f"error: {problem}", file=sys.stderr)
+    return 2
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from slr_warp.cli.eval_checks import input_problems, memory_problems, outputs
+
+    problems = input_problems(args)
     if problems:
-        for problem in problems:
-            print(f"error: {problem}", file=sys.stderr)
-        return 2
+        return _error(problems)
     if not args.verbose and args.subcommand != "curves":  # curves reads logs only
         from slr_warp.envs.device import hide_warp_messages
 
         hide_warp_messages()
     from slr_warp.evaluation.progress import show_progress
+    from slr_warp.outputs import Staged
 
     show_progress()
-    errors = _input_errors()
     try:
         if hasattr(args, "device"):
             from slr_warp.envs.device import resolve_device
 
             args.device = resolve_device(args.device)
-        COMMANDS[args.subcommand](args)
-    except errors as exc:
+            problems = memory_problems(args, args.device)
+            if problems:
+                return _error(problems)
+        with Staged(outputs(args)) as staged:
+            shown = COMMANDS[args.subcommand](args, staged)
+    except _input_errors() as exc:
+        return _error([str(exc)])
+    except OSError as exc:  # a full disk while the outputs were written
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return 1
+    table = shown.pop("table", None)
+    if table:
+        print(table)
+    for kind, path in shown.items():
+        print(f"{kind}: {path}")
     return 0
 
 

@@ -1,17 +1,16 @@
-"""Checkpoints: written atomically, read with ``weights_only=True``."""
+"""Checkpoints: written atomically (:mod:`slr_warp.outputs`), read with ``weights_only=True``."""
 
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from slr_warp.outputs import replace_atomically, write_text_atomic  # noqa: F401 - also ckpt.write_text_atomic
 from slr_warp.runners.config import config_differences, to_dict, train_config
 
 
@@ -34,43 +33,6 @@ class CheckpointError(ValueError):
     """A checkpoint cannot be used for this run."""
 
 
-def replace_atomically(path: Path, write) -> None:
-    """Call ``write(tmp_path)`` on a temporary file beside ``path``, then rename it over ``path``
-    (readers see the old file or the new one, never a partial one). A write that fails (a full
-    disk) raises OSError "cannot write PATH: why", with no temporary file left."""
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    except OSError as exc:
-        raise OSError(f"cannot write {path}: {exc.strerror or exc}") from exc
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; files get the modes open() would give
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise OSError(f"cannot write {path}: {exc.strerror or exc}") from exc
-    except RuntimeError as exc:
-        if not any(word in str(exc) for word in _TORCH_WRITE_FAILURES):
-            raise
-        raise OSError(f"cannot write {path}: torch's writer failed ({str(exc).strip().splitlines()[0][:120]}); "
-                      "is the disk full?") from exc
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-
-
-_TORCH_WRITE_FAILURES = ("inline_container", "PytorchStreamWriter", "file write failed")
-"""How torch's archive writer words a failed write (a full disk) in the RuntimeError it raises."""
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def write_atomic(path: Path, payload: dict[str, Any]) -> None:
     """``torch.save`` ``payload`` to ``path`` atomically."""
     replace_atomically(path, lambda tmp: torch.save(payload, tmp))
@@ -83,11 +45,6 @@ def remove_stale_temporaries(folder: Path) -> list[Path]:
     for path in stale:
         path.unlink(missing_ok=True)
     return stale
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically."""
-    replace_atomically(path, lambda tmp: Path(tmp).write_text(text))
 
 
 def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:

@@ -23,6 +23,16 @@ CAPTURED = {"both": ("policy", "update"), "policy": ("policy",), "update": ("upd
 
 
 def main(argv: list[str] | None = None) -> int:
+    from slr_warp.signals import run_command
+
+    return run_command(lambda stop: _main(argv), "bench")
+
+
+WRITER = "python -m slr_warp.tools.bench"
+"""The name the benchmark's JSON is recorded under (it replaces only a JSON it wrote)."""
+
+
+def _main(argv: list[str] | None) -> int:
     p = argparse.ArgumentParser(prog="python -m slr_warp.tools.bench", description=__doc__, allow_abbrev=False)
     p.add_argument("--device", default="cuda")
     p.add_argument("--num-envs", type=int, nargs="+", default=[1024, 4096, 8192, 16384])
@@ -50,6 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--steps": (args.steps, ">=1"),
                                 "--iterations": (args.iterations, ">=1")})
     problems += output_file_problems({"--json": args.json})
+    if args.json and not problems:
+        from slr_warp.outputs import overwrite_problems
+
+        problems += overwrite_problems({args.json: WRITER})
     try:
         args.non_colliding = list(go2.leg_geoms(args.non_colliding))  # groups as geom names
     except ValueError as exc:
@@ -70,6 +84,11 @@ def main(argv: list[str] | None = None) -> int:
             terrain_from_spec(terrain)  # an unknown name or unreadable scene fails here, not after a size
     except (DeviceError, TerrainSpecError) as exc:
         p.error(str(exc))
+    from slr_warp.runners.config import train_config
+    from slr_warp.runners.memory import memory_problem
+
+    if problem := memory_problem(train_config(args.algo, num_envs=max(args.num_envs)), device):
+        p.error(problem)
     from slr_warp.tools.throughput import EnvVariant, bench_one, device_name
     args.variant = EnvVariant(tuple(args.non_colliding), args.foot_contact, args.cuda_stream)
     results = {"device": device_name(device), "date": time.strftime("%Y-%m-%d"), "command": " ".join(sys.argv), "runs": []}
@@ -90,9 +109,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _write_json(path: str | None, results: dict) -> None:
+    """The results so far, written whole (a stop leaves the last whole file)."""
     if path:
-        with open(path, "w") as f:
-            json.dump(results, f, indent=2)
+        from slr_warp.outputs import record_written, write_text_atomic
+
+        write_text_atomic(path, json.dumps(results, indent=2))
+        record_written({path: WRITER})
 
 
 def _parse_caps(items: list[str]) -> list[tuple[int, ...]]:

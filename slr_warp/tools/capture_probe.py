@@ -99,6 +99,15 @@ def capture_part(part: Part, device: torch.device, warm_up: int = 3) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from slr_warp.signals import run_command
+
+    return run_command(lambda stop: _main(argv), "capture_probe")
+
+
+WRITER = "python -m slr_warp.tools.capture_probe"
+
+
+def _main(argv: list[str] | None) -> int:
     p = argparse.ArgumentParser(prog="python -m slr_warp.tools.capture_probe", description=__doc__, allow_abbrev=False,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--device", default="cuda")
@@ -115,6 +124,10 @@ def main(argv: list[str] | None = None) -> int:
     if terrain_problem := spec_problem(args.terrain):
         problems.append(terrain_problem)
     problems += output_file_problems({"--json": args.json})
+    if args.json and not problems:
+        from slr_warp.outputs import overwrite_problems
+
+        problems += overwrite_problems({args.json: WRITER})
     if problems:
         p.error("; ".join(problems))
     # torch, Warp and the simulator load only once the command line is known to be good
@@ -134,6 +147,10 @@ def main(argv: list[str] | None = None) -> int:
         p.error(NEEDS_CUDA)
     cfg = train_config(args.algo, num_envs=args.num_envs, terrain=args.terrain)
     cfg.env.cuda_stream = args.cuda_stream
+    from slr_warp.runners.memory import memory_problem
+
+    if problem := memory_problem(cfg, device):
+        p.error(problem)
     try:
         env = make_env(cfg, device)
     except TerrainSpecError as exc:
@@ -146,8 +163,10 @@ def main(argv: list[str] | None = None) -> int:
         out["parts"][part[0]] = result = capture_part(part, torch_device)
         print(f"{part[0]:24s} {result}", flush=True)
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(out, f, indent=1)
+        from slr_warp.outputs import record_written, write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(out, indent=1))
+        record_written({args.json: WRITER})
     return 0
 
 
