@@ -158,14 +158,22 @@ def test_no_bench_shapes_only_a_new_campaign(tmp_path, capsys):
     assert "--no-bench only shapes a new campaign" in capsys.readouterr().err
 
 
-def test_a_stop_signal_cuts_a_running_benchmark_which_waits_for_the_next_call(tmp_path):
+def test_a_stop_signal_cuts_a_running_benchmark_which_waits_for_the_next_call(tmp_path, monkeypatch):
     import signal
-    import threading
+    import subprocess
 
     state = CampaignState.open(RunDir(tmp_path / "camp"), smoke())
     ctx = _context(state, steps.Budget(3600.0))
-    threading.Timer(1.0, lambda: setattr(ctx.stop, "signum", signal.SIGINT)).start()  # as the deferred handler does
+    started = subprocess.Popen
+
+    def start_then_stop(*args, **kwargs):  # the signal comes once the benchmark's process exists: an event, not a time
+        child = started(*args, **kwargs)
+        ctx.stop.signum = signal.SIGINT  # as the deferred handler records it
+        return child
+
+    monkeypatch.setattr(steps.subprocess, "Popen", start_then_stop)
     assert steps.bench(ctx, "plane", "none")  # it ran (and was cut): the caller then sees the stop
+    monkeypatch.undo()
     record = state.step("bench_plane")
     assert record["status"] == "pending" and record["error"] == "stopped by a signal"
     assert record.get("attempts", 0) == 0  # a cut run is not a failed attempt
@@ -174,3 +182,72 @@ def test_a_stop_signal_cuts_a_running_benchmark_which_waits_for_the_next_call(tm
     ctx = _context(state, steps.Budget(3600.0))
     assert steps.bench(ctx, "plane", "none")
     assert state.step("bench_plane")["status"] == "done" and (state.run_dir.results / "bench_plane.json").is_file()
+
+
+def test_a_campaign_state_of_the_wrong_shape_or_a_damaged_checkpoint_is_one_line(tmp_path, capsys):
+    from test_checkpoint_integrity import _flip_inside_a_tensor
+    from test_runner import one_iteration_checkpoint
+
+    run = tmp_path / "c"
+    args = [str(run), "--budget-s", "60", "--device", "cpu"]
+    run.mkdir()
+    good = json.loads(json.dumps({"plan": dataclasses.asdict(smoke()), "steps": {}, "quick_eval": {}, "durations": {},
+                                  "calls": []}))
+    for wrong, told in (({**good, "steps": []}, "'steps' is list, not a dict"),
+                        ({k: v for k, v in good.items() if k != "calls"}, "'calls' is missing, not a list"),
+                        ({**good, "steps": {"velocity": {"seconds": 3}}}, "step 'velocity' has no status"),
+                        ({**good, "plan": {**good["plan"], "iterations": "many"}}, "iterations must be a whole number"),
+                        ([1, 2], "it holds a list")):
+        (run / "campaign.json").write_text(json.dumps(wrong))
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert "is not a readable campaign state" in err and told in err and len(err.strip().splitlines()) == 1, err
+    (run / "campaign.json").write_text(json.dumps(good))
+    one_iteration_checkpoint(run / "train", "ppo")
+    _flip_inside_a_tensor(run / "train" / "model_1.pt", run / "train" / "model_2.pt")
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "the training run cannot continue: " in err and "model_2.pt' is damaged" in err
+    assert "move model_2.pt out of" in err and "(the one before is model_1.pt)" in err and len(err.splitlines()) == 1
+
+
+def test_a_call_that_crashes_or_fails_is_recorded_so(tmp_path, capsys, monkeypatch):
+    from slr_warp.campaign.run import run_campaign
+    from slr_warp.runners.checkpoint import CheckpointError
+
+    plan = dataclasses.replace(smoke(), bench=())
+    state = CampaignState.open(RunDir(tmp_path / "c"), plan)
+
+    def crash(ctx):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(steps, "train", crash)
+    with pytest.raises(RuntimeError, match="a bug"):  # a bug keeps its traceback, and the call says it crashed
+        run_campaign(state, "cpu", steps.Budget(3600.0), Console(quiet=True))
+    saved = json.loads((tmp_path / "c" / "campaign.json").read_text())
+    assert saved["calls"][-1]["outcome"] == "crashed: RuntimeError: a bug"
+
+    def damaged(ctx):
+        raise CheckpointError("'model_4.pt' is damaged: its record data/3 does not match its stored checksum")
+
+    monkeypatch.setattr(steps, "train", damaged)
+    assert run_campaign(state, "cpu", steps.Budget(3600.0), Console(quiet=True)) == 1
+    assert capsys.readouterr().err.strip() == (
+        "error: 'model_4.pt' is damaged: its record data/3 does not match its stored checksum")
+    saved = json.loads((tmp_path / "c" / "campaign.json").read_text())
+    assert saved["calls"][-1]["outcome"].startswith("failed: 'model_4.pt' is damaged")
+    assert "nothing pending" not in [call["outcome"] for call in saved["calls"]]
+
+
+def test_two_calls_on_one_campaign_the_second_is_refused(tmp_path, capsys):
+    from test_run_folder import _hold_lock
+
+    run = tmp_path / "c"
+    CampaignState.open(RunDir(run), smoke()).save()
+    holder = _hold_lock(run)
+    try:
+        assert main([str(run), "--budget-s", "60", "--device", "cpu"]) == 2
+        assert f"the campaign {run} is in use by process {holder.pid}" in capsys.readouterr().err
+    finally:
+        holder.kill()
+        holder.wait()

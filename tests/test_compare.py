@@ -70,8 +70,7 @@ def test_a_stop_signal_ends_the_whole_comparison_without_a_table(tmp_path):
         while not list((out / "ppo_s1").glob("events.out.tfevents.*")):  # the first run is training
             assert proc.poll() is None and time.time() < deadline, proc.communicate()
             time.sleep(0.2)
-        time.sleep(1.0)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signal.SIGINT)  # the run has logged its first iteration: training is under way
         stdout, stderr = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:

@@ -130,16 +130,18 @@ def test_values_that_would_spoil_a_run_are_refused_before_it_starts(tmp_path, ca
     assert not run.exists()
 
 
-def test_an_env_count_beyond_the_memory_is_refused_at_once(tmp_path, capsys):
-    import time
-
+def test_an_env_count_beyond_the_memory_is_refused_before_anything_is_built(tmp_path, capsys, monkeypatch):
+    import slr_warp.envs.factory as factory
     from slr_warp.cli.train import main as train_main
 
-    start = time.monotonic()
+    def no_env(*args, **kwargs):
+        raise AssertionError("the env was built before the memory was checked")
+
+    monkeypatch.setattr(factory, "make_env", no_env)
     code = train_main(["--device", "cpu", "--num-envs", "10000000", "--log-dir", str(tmp_path / "run")])
     err = capsys.readouterr().err
-    assert code == 2 and "--num-envs 10000000 needs at least" in err and "lower --num-envs" in err
-    assert time.monotonic() - start < 20 and not (tmp_path / "run").exists()
+    assert code == 2 and "10000000 envs (--num-envs) with env.observations.history_length 10 need at least" in err
+    assert "lower --num-envs" in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "run").exists()
 
 
 def test_the_training_command_ends_with_one_line_when_learning_stays_non_finite(tmp_path, capsys, monkeypatch):

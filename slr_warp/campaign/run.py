@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 
 from rich.console import Console
@@ -17,6 +18,8 @@ def run_campaign(state: CampaignState, device: str, budget: steps.Budget, consol
     """Run what is pending (benchmark, training with quick evaluations, final evaluations) until
     the budget is spent or nothing is left; write the summary. Returns the exit status: 0, 1 when
     a step failed in this call, 130 / 143 after a stop signal."""
+    from slr_warp.runners.checkpoint import CheckpointError
+    from slr_warp.runners.config import ConfigError
     from slr_warp.signals import interrupt_on_stop_signals
     from slr_warp.tools.throughput import device_name
 
@@ -25,7 +28,8 @@ def run_campaign(state: CampaignState, device: str, budget: steps.Budget, consol
     card, commit = device_name(device), commit_of_checkout()
     call = state.begin_call(device=device, card=card, commit=commit, budget_s=budget.seconds)
     failed_before = {n for n, r in state.data["steps"].items() if r["status"] == "failed"}
-    outcome = "nothing pending"
+    outcome = "crashed"  # what the call is recorded as if it ends by an error no step caught
+    failure = None
     # a first signal ends the call after the step under way (training: at its iteration boundary,
     # with a checkpoint); a second one at once
     with interrupt_on_stop_signals(defer=True) as stop:
@@ -34,6 +38,11 @@ def run_campaign(state: CampaignState, device: str, budget: steps.Budget, consol
             outcome = _pending(ctx)
         except KeyboardInterrupt:
             outcome = "stopped"
+        except (CheckpointError, ConfigError, OSError) as exc:  # a damaged checkpoint, a full disk: one line
+            outcome, failure = f"failed: {exc}", exc
+        except Exception as exc:
+            outcome = f"crashed: {type(exc).__name__}: {exc}"[:2000]
+            raise
         finally:
             call["wall_s"] = round(time.monotonic() - started, 1)
             call["outcome"] = outcome
@@ -41,6 +50,9 @@ def run_campaign(state: CampaignState, device: str, budget: steps.Budget, consol
             summary = write_summary(state, card, commit)
     ctx.say(f"{outcome}; iteration {summary['iterations']} of {summary['target_iterations']}, "
             f"summary in {state.run_dir.root / 'summary.md'} ({call['wall_s']:.0f} s)")
+    if failure is not None:
+        print(f"error: {failure}", file=sys.stderr)
+        return 1
     if stop.exit_code is not None:
         return stop.exit_code
     failed_now = {n for n, r in state.data["steps"].items() if r["status"] == "failed"} - failed_before

@@ -20,8 +20,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from slr_warp.campaign.plans import Plan, plan_from_dict
-from slr_warp.runners.checkpoint import write_text_atomic
+from slr_warp.campaign.plans import Plan, plan_from_dict, plan_problems
+from slr_warp.outputs import write_text_atomic
 
 __all__ = ["CampaignState", "PlanMismatch", "RunDir"]
 
@@ -65,9 +65,15 @@ class CampaignState:
     """
 
     def __init__(self, run_dir: RunDir, data: dict[str, Any]):
+        problem = _shape_problem(data)
+        if problem:
+            raise ValueError(problem)
         self.run_dir = run_dir
         self.data = data
         self.plan = plan_from_dict(data["plan"])
+        problems = plan_problems(self.plan)
+        if problems:
+            raise ValueError(f"the plan: {problems[0]}")
 
     @classmethod
     def open(cls, run_dir: RunDir, plan: Plan | None, extend_to: int | None = None) -> CampaignState:
@@ -94,8 +100,11 @@ class CampaignState:
         else:
             if plan is None:
                 raise PlanMismatch(f"{run_dir.root} holds no campaign yet: pass --plan")
-            state = cls(run_dir, {"plan": dataclasses.asdict(plan), "created": _now(), "steps": {},
-                                  "quick_eval": {}, "durations": {}, "calls": []})
+            try:
+                state = cls(run_dir, {"plan": dataclasses.asdict(plan), "created": _now(), "steps": {},
+                                      "quick_eval": {}, "durations": {}, "calls": []})
+            except ValueError as exc:
+                raise PlanMismatch(f"{exc}") from None
         if extend_to is not None and extend_to != state.plan.iterations:
             if extend_to < state.plan.iterations:
                 raise PlanMismatch(f"--iterations {extend_to} is below the campaign's {state.plan.iterations}: a "
@@ -137,6 +146,29 @@ class CampaignState:
     def save(self) -> None:
         self.run_dir.root.mkdir(parents=True, exist_ok=True)
         write_text_atomic(self.run_dir.state, json.dumps(self.data, indent=2, default=_json_default) + "\n")
+
+
+_SHAPE = {"plan": dict, "steps": dict, "quick_eval": dict, "durations": dict, "calls": list}
+STATUSES = ("done", "failed", "skipped", "pending")
+
+
+def _shape_problem(data: Any) -> str | None:
+    """What in ``campaign.json``'s contents is not the shape this module writes, or None."""
+    if not isinstance(data, dict):
+        return f"it holds a {type(data).__name__}, not a table of keys"
+    for key, kind in _SHAPE.items():
+        if not isinstance(data.get(key), kind):
+            return f"'{key}' is {type(data.get(key)).__name__ if key in data else 'missing'}, not a {kind.__name__}"
+    for name, record in data["steps"].items():
+        if not isinstance(record, dict) or record.get("status") not in STATUSES:
+            return f"step '{name}' has no status of {', '.join(STATUSES)}"
+    if not all(isinstance(v, dict) and str(k).lstrip("-").isdigit() for k, v in data["quick_eval"].items()):
+        return "'quick_eval' is not a table of iteration -> result"
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in data["durations"].values()):
+        return "'durations' is not a table of seconds"
+    if not all(isinstance(call, dict) for call in data["calls"]):
+        return "'calls' is not a list of tables"
+    return None
 
 
 def _now() -> str:

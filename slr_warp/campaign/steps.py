@@ -115,10 +115,6 @@ def _run_until(command: list[str], stream, stop: StopSignal, deadline: float) ->
     child = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         while True:
-            try:
-                return child.wait(timeout=0.2)
-            except subprocess.TimeoutExpired:
-                pass
             if stop.signum is not None:
                 child.send_signal(signal.SIGINT)
                 try:
@@ -128,6 +124,10 @@ def _run_until(command: list[str], stream, stop: StopSignal, deadline: float) ->
                 return "stopped"
             if time.monotonic() > deadline:
                 return None
+            try:
+                return child.wait(timeout=0.2)
+            except subprocess.TimeoutExpired:
+                pass
     finally:
         if child.poll() is None:  # past the deadline, deaf to SIGINT, or a second signal came
             child.kill()

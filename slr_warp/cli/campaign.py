@@ -44,6 +44,17 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     start = time.monotonic()
     args = build_parser().parse_args(argv)
+    from slr_warp.signals import run_command
+
+    return run_command(lambda stop: _main(args, start), "slr-campaign")
+
+
+def _error(text: str) -> int:
+    print(f"error: {text}", file=sys.stderr)
+    return 2
+
+
+def _main(args: argparse.Namespace, start: float) -> int:
     from slr_warp.checks import number_problems, unwritable
 
     problems = number_problems({"--budget-s": (args.budget_s, ">0"), "--seed": (args.seed, ">=0"),
@@ -79,24 +90,62 @@ def main(argv: list[str] | None = None) -> int:
     from slr_warp.runners.config import ConfigError
 
     try:  # the training run's configuration is checked before anything is built
-        state.plan.train_config()
+        cfg = state.plan.train_config()
     except ConfigError as exc:
-        print(f"error: the plan's training run cannot run: {exc}", file=sys.stderr)
-        return 2
-    problem = unwritable(run_dir.root)
+        return _error(f"the plan's training run cannot run: {exc}")
+    problem = _newest_checkpoint_problem(run_dir)
     if problem:
-        print(f"error: cannot write the campaign to '{run_dir.root}': {problem}", file=sys.stderr)
-        return 2
+        return _error(problem)
+    problem = unwritable(run_dir.root, keep=run_dir.root.exists())
+    if problem:
+        return _error(f"cannot write the campaign to '{run_dir.root}': {problem}")
     from slr_warp.envs.device import start_device
 
     device, problem = start_device(args.device, args.verbose)
     if problem:
-        print(f"error: {problem}", file=sys.stderr)
-        return 2
+        return _error(problem)
+    problem = _memory_problem(state.plan, cfg, device)
+    if problem:
+        return _error(problem)
     from slr_warp.campaign.run import run_campaign
     from slr_warp.campaign.steps import Budget
+    from slr_warp.runners.run_folder import FolderInUse, RunLock
 
-    return run_campaign(state, device, Budget(args.budget_s, reserve=args.reserve_s, start=start))
+    try:
+        with RunLock(run_dir.root, f"the campaign {run_dir.root}"):  # one call at a time
+            return run_campaign(state, device, Budget(args.budget_s, reserve=args.reserve_s, start=start))
+    except FolderInUse as exc:
+        return _error(str(exc))
+
+
+def _newest_checkpoint_problem(run_dir) -> str | None:
+    """Why the training run cannot continue from its newest checkpoint (damaged, non-finite), or None."""
+    from slr_warp.runners import checkpoint as ckpt
+
+    held = ckpt.checkpoints_by_iteration(run_dir.train)
+    if not held:
+        return None
+    newest = held[max(held)]
+    try:
+        ckpt.read(newest)
+    except ckpt.CheckpointError as exc:
+        before = [path.name for it, path in held.items() if it < max(held)]
+        hint = f"the one before is {before[-1]}" if before else "it is the only one"
+        return f"the training run cannot continue: {exc}; move {newest.name} out of {run_dir.train} ({hint})"
+    return None
+
+
+def _memory_problem(plan, cfg, device: str) -> str | None:
+    """Whether the training run and the largest evaluation fit ``device``, before either starts."""
+    from slr_warp.evaluation.terrain_suite import default_suite
+    from slr_warp.runners.memory import memory_problem
+
+    tracks = len(plan.terrain_tracks) or len(default_suite())
+    evaluations = {"final_eval_envs": plan.final_eval_envs, "quick_eval_envs": plan.quick_eval_envs,
+                   "latent_envs": plan.latent_envs, "terrain_trials x tracks": plan.terrain_trials * tracks}
+    largest = max(evaluations, key=evaluations.get)
+    return (memory_problem(cfg, device) or
+            memory_problem(cfg, device, evaluations[largest], training=False, flag=f"the plan's {largest}"))
 
 
 def _asked_plan(args: argparse.Namespace):

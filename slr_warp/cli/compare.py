@@ -75,8 +75,8 @@ def run_config(algo: str, seed: int, args):
 def train_one(algo: str, seed: int, args, device: str, run_dir: Path, stop=None) -> tuple[Path, list[dict[str, float]]]:
     """Train one (method, seed) run; returns its last checkpoint and the logged scalars.
 
-    ``stop``: a deferred :class:`~slr_warp.signals.StopSignal`; once it has come, the run
-    ends at its iteration boundary (with a checkpoint) and :class:`Stopped` is raised."""
+    ``stop``: the command's :class:`~slr_warp.signals.StopSignal`; a signal during training
+    ends the run at its iteration boundary (with a checkpoint) and raises :class:`Stopped`."""
     import torch
 
     from slr_warp.envs.factory import make_env
@@ -85,19 +85,23 @@ def train_one(algo: str, seed: int, args, device: str, run_dir: Path, stop=None)
     cfg = run_config(algo, seed, args)
     torch.manual_seed(seed)
     runner = OnPolicyRunner(make_env(cfg, device), cfg, run_dir)
-    history = runner.learn(args.iterations, stop=stop)
+    if stop is None:
+        history = runner.learn(args.iterations)
+    else:
+        with stop.deferred():
+            history = runner.learn(args.iterations, stop=stop)
     if stop is not None and stop.signum is not None:
         raise Stopped(f"stopped during {algo} seed {seed} at iteration {runner.iteration} of {args.iterations} "
                       f"(checkpoint in {run_dir}): no comparison written")
     return run_dir / f"model_{runner.iteration}.pt", history
 
 
-def compare(args, stop=None) -> dict[str, Any]:
-    from slr_warp.envs.device import resolve_device
+def compare(args, device: str, curves_png: Path, stop=None) -> dict[str, Any]:
+    """Train and evaluate every (method, seed); plots the curves to ``curves_png``, returns the report.
+    A stop signal during an evaluation raises KeyboardInterrupt at once (nothing is written)."""
     from slr_warp.evaluation.curves import plot_curves, read_run
     from slr_warp.evaluation.velocity import VelocityProtocol, evaluate_velocity
 
-    device = resolve_device(args.device)
     out = Path(args.out)
     protocol = VelocityProtocol(num_envs=args.eval_envs, ranges=tuple(args.eval_ranges), seeds=tuple(args.eval_seeds),
                                 commands_per_env=args.commands_per_env, hold_s=args.hold_s, settle_s=args.settle_s)
@@ -126,7 +130,7 @@ def compare(args, stop=None) -> dict[str, Any]:
                 entry[f"{key} {name}_std"] = metrics[f"{key}_std"]
         entry["velocity"] = velocity
         report["methods"][algo] = entry
-    report["curves"] = plot_curves(curves, out / "curves.png")
+    report["curves"] = plot_curves(curves, curves_png)
     return report
 
 
@@ -152,10 +156,21 @@ def _repeat_problems(args) -> list[str]:
     return problems
 
 
+OUTPUTS = ("comparison.json", "comparison.md", "curves.png")
+"""The files the comparison writes into ``--out`` (beside the runs' folders)."""
+
+
 def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from slr_warp.signals import run_command
+
+    return run_command(lambda stop: _main(args, stop), "slr-compare")
+
+
+def _problems(args) -> list[str]:
+    """Everything wrong with the command line, before anything is built."""
     from slr_warp.checks import number_problems, output_problems
 
-    args = build_parser().parse_args(argv)
     problems = number_problems({
         "--iterations": (args.iterations, ">=1"), "--num-envs": (args.num_envs, ">=1"),
         "--eval-envs": (args.eval_envs, ">=1"), "--eval-ranges": (args.eval_ranges, ">0"),
@@ -183,41 +198,68 @@ def main(argv: list[str] | None = None) -> int:
         problems.append(f"--out {args.out} already holds runs ({held[0].relative_to(args.out)}, ...): their "
                         "curves would mix with the new ones; pass another --out")
     if not problems:
+        from slr_warp.outputs import overwrite_problems
+
+        problems += overwrite_problems({Path(args.out) / name: "slr-compare" for name in OUTPUTS})
+    if not problems:
+        problems += output_problems({"--out": args.out}, keep=False)
+    return problems
+
+
+def _main(args, stop) -> int:
+    problems = _problems(args)
+    device = None
+    if not problems:
         from slr_warp.envs.device import DeviceError, resolve_device
 
         try:
-            resolve_device(args.device)
+            device = resolve_device(args.device)
         except DeviceError as exc:
             problems.append(str(exc))
-    if not problems:
-        problems += output_problems({"--out": args.out})
+    if not problems:  # the largest training run and the evaluation must fit, before either starts
+        from slr_warp.runners.memory import memory_problem
+
+        for algo in args.algos:
+            cfg = run_config(algo, args.seeds[0], args)
+            problem = memory_problem(cfg, device) or memory_problem(cfg, device, args.eval_envs, training=False,
+                                                                    flag="--eval-envs")
+            if problem:
+                problems.append(problem)
+                break
     if problems:
         for problem in problems:
             print(f"error: {problem}", file=sys.stderr)
         return 2
-    from slr_warp.envs.device import DeviceError, hide_warp_messages
+    from slr_warp.envs.device import hide_warp_messages
     from slr_warp.envs.factory import TerrainSpecError
-
-    from slr_warp.signals import interrupt_on_stop_signals
+    from slr_warp.outputs import Staged
+    from slr_warp.runners.run_folder import FolderInUse, RunLock
 
     hide_warp_messages()
-    # a first SIGINT / SIGTERM ends the run under way at its iteration boundary, a second at once;
-    # either ends the whole comparison with the shell's status and no table
-    with interrupt_on_stop_signals(defer=True) as stop:
-        try:
-            report = compare(args, stop)
-        except (DeviceError, TerrainSpecError) as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        except (Stopped, KeyboardInterrupt) as exc:
-            told = str(exc) if isinstance(exc, Stopped) else "stopped at once: no comparison written"
-            print(f"slr-compare: {told}", file=sys.stderr)
-            return stop.exit_code or 130
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "comparison.json").write_text(json.dumps(report, indent=2, default=str))
-    table = report_table(report)
-    (out / "comparison.md").write_text(table)
+    made = [p for p in (out, *out.parents) if not p.exists()]  # deepest first
+    try:
+        with RunLock(out, f"--out {out}"), Staged({out / name: "slr-compare" for name in OUTPUTS}) as staged:
+            report = compare(args, device, staged.path(out / "curves.png"), stop)
+            table = report_table(report)
+            staged.path(out / "comparison.json").write_text(json.dumps(report, indent=2, default=str))
+            staged.path(out / "comparison.md").write_text(table)
+    except FolderInUse as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except TerrainSpecError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except Stopped as exc:  # at an iteration boundary, with the run's checkpoint
+        print(f"slr-compare: {exc}", file=sys.stderr)
+        return stop.exit_code or 130
+    except OSError as exc:  # a full disk
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        for folder in made:  # a comparison stopped or refused before its first run leaves no folder
+            if folder.is_dir() and not any(folder.iterdir()):
+                folder.rmdir()
     print(table)
     return 0
 

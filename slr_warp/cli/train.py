@@ -66,26 +66,6 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                         capture_update=args.capture_update)
 
 
-def memory_problem(cfg: TrainConfig, device: str) -> str | None:
-    """Why ``cfg.env.num_envs`` cannot fit the device's memory (a lower-bound estimate), or None."""
-    from slr_warp.runners.config import memory_estimate_bytes
-
-    need = memory_estimate_bytes(cfg)
-    if device.startswith("cuda"):
-        import torch
-
-        have, where = torch.cuda.get_device_properties(device).total_memory, f"the GPU's ({device})"
-    else:
-        import os
-
-        have, where = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"), "this machine's"
-    if need <= have:
-        return None
-    gib = 1024 ** 3
-    return (f"--num-envs {cfg.env.num_envs} needs at least {need / gib:.0f} GiB (rollout storage and simulation "
-            f"state), more than {where} {have / gib:.0f} GiB: lower --num-envs")
-
-
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from slr_warp.signals import run_command
@@ -110,7 +90,9 @@ def _train(args: argparse.Namespace, stop) -> int:
     device, problem = start_device(args.device, args.verbose)
     if problem:
         return _error(problem)
-    problem = memory_problem(cfg, device)
+    from slr_warp.runners.memory import memory_problem
+
+    problem = memory_problem(cfg, device)  # before anything is allocated
     if problem:
         return _error(problem)
     from slr_warp.runners import checkpoint as ckpt
@@ -135,7 +117,7 @@ def _train(args: argparse.Namespace, stop) -> int:
 
     distributed, device = dist_mod.from_environment(device)
     lock = None
-    made = not log_dir.exists()
+    made = [p for p in (log_dir, *log_dir.parents) if not p.exists()]  # deepest first
     try:
         problem = None
         if distributed is None or distributed.is_main:  # rank 0 writes the folder
@@ -148,8 +130,9 @@ def _train(args: argparse.Namespace, stop) -> int:
     finally:
         if lock is not None:
             lock.release()
-        if made and log_dir.is_dir() and not any(log_dir.iterdir()):
-            log_dir.rmdir()  # refused or stopped before anything was written: no folder is left
+        for folder in made:  # refused or stopped before anything was written: no folder is left
+            if folder.is_dir() and not any(folder.iterdir()):
+                folder.rmdir()
 
 
 def _claim(log_dir: Path, args, resumed, cfg):

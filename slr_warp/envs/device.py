@@ -69,16 +69,24 @@ def hide_warp_messages() -> None:
 @contextlib.contextmanager
 def compile_notice(after_s: float = 15.0):
     """Inside the block (building an environment), say on stderr once ``after_s`` seconds have
-    passed that the Warp kernels are being compiled, since Warp's own lines are hidden."""
+    passed that the Warp kernels are being compiled, since Warp's own lines are hidden; a block
+    that took longer always ends with the notice said and how long it took."""
     import sys
     import threading
     import time
 
     start = time.monotonic()
-    timer = threading.Timer(after_s, lambda: print(
-        f"still starting after {after_s:.0f} s: the first run of this code on a machine compiles its Warp kernels "
-        "(1-3 min on a CPU, about 2.5 min on a GPU; later runs load them from Warp's kernel cache, and "
-        "slr-precompile fills it beforehand)...", file=sys.stderr, flush=True))
+    lock, said = threading.Lock(), []
+
+    def notice():
+        with lock:
+            if not said:
+                said.append(True)
+                print(f"still starting after {after_s:.0f} s: the first run of this code on a machine compiles its Warp "
+                      "kernels (1-3 min on a CPU, about 2.5 min on a GPU; later runs load them from Warp's kernel "
+                      "cache, and slr-precompile fills it beforehand)...", file=sys.stderr, flush=True)
+
+    timer = threading.Timer(after_s, notice)
     timer.daemon = True
     timer.start()
     try:
@@ -86,6 +94,7 @@ def compile_notice(after_s: float = 15.0):
     finally:
         timer.cancel()
         if time.monotonic() - start > after_s:
+            notice()  # if the timer's thread did not get to it
             print(f"started in {time.monotonic() - start:.0f} s", file=sys.stderr, flush=True)
 
 

@@ -217,13 +217,3 @@ def config_problems(cfg: TrainConfig, names: dict[str, str] | None = None) -> li
     fit together (:func:`slr_warp.config_fields.config_problems`); ``names`` shows some keys as
     the flags that set them."""
     return field_problems(cfg, names=names)
-
-
-def memory_estimate_bytes(cfg: TrainConfig) -> int:
-    """A lower bound of the memory a run needs: the rollout storage (observations, their history,
-    actions, Gaussian parameters, values, returns) plus the simulation state, about 32 KB a world."""
-    obs, actions = 45, 12
-    history = cfg.env.observations.history_length * obs
-    per_step = obs + history + 3 * actions + 8  # o, o^H, action/mean/std, reward/done/value/return/...
-    per_env = 4 * cfg.algorithm.ppo.num_steps_per_env * per_step + 32 * 1024
-    return cfg.env.num_envs * per_env

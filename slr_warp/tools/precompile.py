@@ -120,6 +120,12 @@ def precompile(arch: int, prefixes: list[str] | None = None, formats: str = "bot
 
 
 def main(argv: list[str] | None = None) -> int:
+    from slr_warp.signals import run_command
+
+    return run_command(lambda stop: _main(argv), "slr-precompile")
+
+
+def _main(argv: list[str] | None) -> int:
     p = argparse.ArgumentParser(prog="slr-precompile", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
     p.add_argument("--arch", type=int, required=True, help="CUDA compute capability x10: 90 for H100/H200, 80 for A100")
@@ -150,6 +156,11 @@ def main(argv: list[str] | None = None) -> int:
             terrain_from_spec(terrain)
     except TerrainSpecError as exc:
         p.error(str(exc))
+    from slr_warp.runners.config import train_config
+    from slr_warp.runners.memory import memory_problem
+
+    if problem := memory_problem(train_config(args.algo, num_envs=args.num_envs), "cpu"):  # the warm-up runs on the CPU
+        p.error(problem)
     t0 = time.perf_counter()
     warm_up(args.terrain, args.num_envs, args.algo)
     t1 = time.perf_counter()
