@@ -286,3 +286,31 @@ def test_evaluation_loops_draw_progress_only_when_a_command_asks():
     finally:
         progress_module._console = None
     assert "velocity tracking" in out.getvalue()
+
+
+def test_a_video_larger_than_its_framebuffer_is_refused_first(tmp_path, capsys):
+    policy = tmp_path / "model_1.pt"
+    zipfile.ZipFile(policy, "w").close()
+    assert eval_main(["video", str(policy), "--width", "4000", "--out", str(tmp_path / "w.mp4")]) == 2
+    err = capsys.readouterr().err
+    assert "--width 4000 is larger than the 3840 px a robot's picture can have" in err and len(err.splitlines()) == 1
+
+
+def test_curves_name_a_damaged_event_file_and_read_one_cut_short(tmp_path, capsys):
+    from torch.utils.tensorboard import SummaryWriter
+
+    runs = []
+    for name in ("damaged", "cut"):
+        with SummaryWriter(str(tmp_path / name)) as writer:
+            for step in range(20):
+                writer.add_scalar("episode/reward", float(step), step)
+        runs.append(next((tmp_path / name).glob("events.out.tfevents.*")))
+    data = bytearray(runs[0].read_bytes())
+    for i in range(len(data) // 2, len(data) // 2 + 40):
+        data[i] ^= 0x5A
+    runs[0].write_bytes(bytes(data))
+    runs[1].write_bytes(runs[1].read_bytes()[:-7])  # the last record cut short, as a run killed mid-write leaves it
+    assert eval_main(["curves", str(tmp_path / "damaged"), "--out", str(tmp_path / "d.png")]) == 2
+    err = capsys.readouterr().err
+    assert f"run folder #1: the event file {runs[0].name} is damaged at record" in err and "--tags" not in err
+    assert eval_main(["curves", str(tmp_path / "cut"), "--out", str(tmp_path / "c.png")]) == 0
