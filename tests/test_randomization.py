@@ -159,7 +159,7 @@ def test_configured_pd_gains_are_the_nominal_that_the_factors_scale():
     r = drawn.cfg.randomization
     assert covers(drawn.pd_control.kp.numpy().ravel() / 40.0, *r.kp_factor)
     assert covers(drawn.pd_control.kd.numpy().ravel() / 1.0, *r.kd_factor)
-    with pytest.raises(ValueError, match="kp and kd must be finite and > 0"):
+    with pytest.raises(ValueError, match=r"kd \(N m s/rad\) must be > 0, got 0.0"):
         build(num_envs=2, kd=0.0)
 
 

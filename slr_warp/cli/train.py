@@ -201,6 +201,8 @@ def _run(args, cfg, device: str, log_dir: Path, resumed, distributed, stop) -> i
         if distributed is not None:
             distributed.close(synchronize=False)
         raise
+    if stop.exit_code is not None and runner.is_main:
+        print(f"train_slr.py: stopped at iteration {runner.iteration}", file=sys.stderr)
     if distributed is not None:
         if runner.is_main:
             runner.writer.close()

@@ -78,7 +78,8 @@ class CommandConfig:
     noise's penalties under the only-positive clip; wide commands do not (docs/experiments/2026-12-15-command-range.md).
     """
 
-    resample_time_s: float = ranged(10.0, "> 0")
+    # Seconds between command draws; 0: never (commands stay as set, see Go2Env.set_commands).
+    resample_time_s: float = ranged(10.0, ">= 0")
     lin_vel_x: tuple[float, float] = ranged((-0.5, 0.5), "any", ordered=True)
     lin_vel_y: tuple[float, float] = ranged((-0.5, 0.5), "any", ordered=True)
     ang_vel_yaw: tuple[float, float] = ranged((-1.0, 1.0), "any", ordered=True)

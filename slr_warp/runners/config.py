@@ -22,7 +22,8 @@ from slr_warp.algorithms.config import (
     slr_with_explicit,
     slr_with_implicit,
 )
-from slr_warp.config_fields import checked, config_problems as field_problems, one_of, ranged, text
+from slr_warp.config_fields import checked, one_of, ranged, text
+from slr_warp.config_fields import config_problems as declared_problems
 from slr_warp.envs.config import EnvConfig, go2_env
 from slr_warp.terrains.config import spec_problem
 
@@ -132,7 +133,7 @@ def build_config(algo: str = "slr", *, num_envs: int = 4096, seed: int = 1, terr
     cfg.env.kd = cfg.env.kd if kd is None else kd
     cfg.env.non_colliding_geoms = tuple(non_colliding)
     try:
-        apply_overrides(cfg, overrides)
+        apply_overrides(cfg, [overrides] if isinstance(overrides, str) else overrides)
     except OverrideError as exc:
         raise ConfigError(str(exc)) from None
     cfg.runner.max_iterations = cfg.runner.max_iterations if max_iterations is None else max_iterations
@@ -216,4 +217,4 @@ def config_problems(cfg: TrainConfig, names: dict[str, str] | None = None) -> li
     the range its field declares, a float that is not finite in float32, or sections that do not
     fit together (:func:`slr_warp.config_fields.config_problems`); ``names`` shows some keys as
     the flags that set them."""
-    return field_problems(cfg, names=names)
+    return declared_problems(cfg, names=names)
