@@ -251,3 +251,19 @@ def test_two_calls_on_one_campaign_the_second_is_refused(tmp_path, capsys):
     finally:
         holder.kill()
         holder.wait()
+
+
+def test_the_campaigns_training_folder_is_locked_while_it_trains(tmp_path):
+    from slr_warp.runners.run_folder import FolderInUse
+    from test_run_folder import _hold_lock
+
+    state = CampaignState.open(RunDir(tmp_path / "c"), dataclasses.replace(smoke(), bench=()))
+    state.begin_call(device="cpu")
+    holder = _hold_lock(state.run_dir.train)  # e.g. a train_slr.py --resume into RUN_DIR/train
+    try:
+        with pytest.raises(FolderInUse, match=f"the campaign's training run .* is in use by process {holder.pid}"):
+            steps.train(_context(state, steps.Budget(3600.0)))
+    finally:
+        holder.kill()
+        holder.wait()
+    assert not checkpoints(state.run_dir.train)

@@ -20,6 +20,7 @@ def run_campaign(state: CampaignState, device: str, budget: steps.Budget, consol
     a step failed in this call, 130 / 143 after a stop signal."""
     from slr_warp.runners.checkpoint import CheckpointError
     from slr_warp.runners.config import ConfigError
+    from slr_warp.runners.run_folder import FolderInUse
     from slr_warp.signals import interrupt_on_stop_signals
     from slr_warp.tools.throughput import device_name
 
@@ -38,7 +39,7 @@ def run_campaign(state: CampaignState, device: str, budget: steps.Budget, consol
             outcome = _pending(ctx)
         except KeyboardInterrupt:
             outcome = "stopped"
-        except (CheckpointError, ConfigError, OSError) as exc:  # a damaged checkpoint, a full disk: one line
+        except (CheckpointError, ConfigError, FolderInUse, OSError) as exc:  # a damaged checkpoint, a full disk
             outcome, failure = f"failed: {exc}", exc
         except Exception as exc:
             outcome = f"crashed: {type(exc).__name__}: {exc}"[:2000]

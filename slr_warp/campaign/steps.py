@@ -233,11 +233,20 @@ class _BudgetStop:
 
 
 def train(ctx: StepContext) -> str:
-    """Continue the training run to the plan's last iteration, within the budget.
+    """Continue the training run to the plan's last iteration, within the budget, holding the
+    training folder's lock (a ``train_slr.py`` on the same folder is refused meanwhile).
 
     Returns "done" (the last iteration is reached), "budget" (stopped for the next call) or
     "stopped" (a stop signal).
     """
+    from slr_warp.runners.run_folder import RunLock
+
+    train_dir = ctx.state.run_dir.train
+    with RunLock(train_dir, f"the campaign's training run {train_dir}"):
+        return _train(ctx)
+
+
+def _train(ctx: StepContext) -> str:
     import torch
 
     from slr_warp.envs.factory import make_env

@@ -82,14 +82,17 @@ def train_one(algo: str, seed: int, args, device: str, run_dir: Path, stop=None)
     from slr_warp.envs.factory import make_env
     from slr_warp.runners.on_policy_runner import OnPolicyRunner
 
+    from slr_warp.runners.run_folder import RunLock
+
     cfg = run_config(algo, seed, args)
     torch.manual_seed(seed)
-    runner = OnPolicyRunner(make_env(cfg, device), cfg, run_dir)
-    if stop is None:
-        history = runner.learn(args.iterations)
-    else:
-        with stop.deferred():
-            history = runner.learn(args.iterations, stop=stop)
+    with RunLock(run_dir, f"the run folder {run_dir}"):  # as train_slr.py holds its --log-dir
+        runner = OnPolicyRunner(make_env(cfg, device), cfg, run_dir)
+        if stop is None:
+            history = runner.learn(args.iterations)
+        else:
+            with stop.deferred():
+                history = runner.learn(args.iterations, stop=stop)
     if stop is not None and stop.signum is not None:
         raise Stopped(f"stopped during {algo} seed {seed} at iteration {runner.iteration} of {args.iterations} "
                       f"(checkpoint in {run_dir}): no comparison written")
