@@ -251,7 +251,7 @@ def import_legged_gym(
     """
     from slr_warp.algorithms.factory import build_algorithm
     from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS
-    from slr_warp.evaluation.loading import env_shapes
+    from slr_warp.runners.config import env_shapes
     from slr_warp.runners.config import to_json, train_config
 
     if not action_std > 0.0:

@@ -175,13 +175,14 @@ def test_minibatches_cover_each_epoch_and_keep_fields_aligned():
 
 def test_the_memory_estimate_counts_the_history_of_both_steps_and_stays_below_the_storage():
     from slr_warp.algorithms.factory import build_storage
-    from slr_warp.evaluation.loading import env_shapes
-    from slr_warp.runners.config import memory_estimate_bytes, train_config
+    from slr_warp.runners.config import env_shapes, train_config
+    from slr_warp.runners.memory import memory_estimate
 
     cfg = train_config("slr", num_envs=3)
     cfg.algorithm.ppo.num_steps_per_env = 5
     storage = build_storage(cfg.algorithm, 3, env_shapes(cfg.env))
     total = sum(t.numel() * t.element_size() for t in vars(storage).values() if isinstance(t, torch.Tensor))
     observations = sum(t.numel() * t.element_size() for t in (storage.obs, storage.history, storage.next_history))
-    rollout_part = memory_estimate_bytes(cfg) - 3 * 32 * 1024  # less the simulation state
+    minibatch = 4 * (15 // cfg.algorithm.ppo.num_mini_batches) * storage.history[0, 0].numel() * 2  # its o^H, o^H'
+    rollout_part = memory_estimate(cfg)["rollout storage"] - minibatch
     assert observations <= rollout_part <= 1.01 * total  # within one float a sample of the storage

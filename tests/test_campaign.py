@@ -40,11 +40,18 @@ def test_plans_round_trip_and_are_checked():
         plan = make()
         assert plan_from_dict(json.loads(json.dumps(dataclasses.asdict(plan)))) == plan
         assert plan_problems(plan) == []
-    assert PLANS["paper"]().num_envs == 4096 and PLANS["paper"]().train_args == ()
+    assert PLANS["paper"]().num_envs == 4096 and PLANS["paper"]().train_options == {}
     bad = dataclasses.replace(smoke(), save_interval=3, quick_eval_interval=4)
     assert "multiple of save_interval" in plan_problems(bad)[0]
     with pytest.raises(ValueError, match="unknown plan fields"):
         plan_from_dict({**dataclasses.asdict(smoke()), "learning_rate": 1.0})
+    # a campaign.json of an older version keeps the training run's flags: the same plan
+    for make, flags in ((PLANS["released"], ["--control", "released", "--randomization", "released"]),
+                        (smoke, ["--set", "algorithm.ppo.num_steps_per_env=8"])):
+        saved = {k: v for k, v in json.loads(json.dumps(dataclasses.asdict(make()))).items() if k != "train_options"}
+        assert plan_from_dict({**saved, "train_args": flags}) == make()
+    wrong = plan_from_dict({**json.loads(json.dumps(dataclasses.asdict(smoke()))), "iterations": "many"})
+    assert plan_problems(wrong) == ["iterations must be a whole number, got 'many'"]
 
 
 def test_training_stops_at_an_iteration_boundary_and_the_next_call_continues_it(tmp_path):
@@ -144,21 +151,29 @@ def test_no_bench_shapes_only_a_new_campaign(tmp_path, capsys):
 
     args = build_parser().parse_args([str(tmp_path / "n"), "--budget-s", "5", "--plan", "released", "--no-bench"])
     plan = _asked_plan(args)
-    assert plan.bench == () and plan.name == "released" and plan.train_args == PLANS["released"]().train_args
+    assert plan.bench == () and plan.name == "released" and plan.train_options == PLANS["released"]().train_options
     run = tmp_path / "c"
     CampaignState.open(RunDir(run), smoke()).save()
     assert main([str(run), "--no-bench", "--budget-s", "60", "--device", "cpu"]) == 2
     assert "--no-bench only shapes a new campaign" in capsys.readouterr().err
 
 
-def test_a_stop_signal_cuts_a_running_benchmark_which_waits_for_the_next_call(tmp_path):
+def test_a_stop_signal_cuts_a_running_benchmark_which_waits_for_the_next_call(tmp_path, monkeypatch):
     import signal
-    import threading
+    import subprocess
 
     state = CampaignState.open(RunDir(tmp_path / "camp"), smoke())
     ctx = _context(state, steps.Budget(3600.0))
-    threading.Timer(1.0, lambda: setattr(ctx.stop, "signum", signal.SIGINT)).start()  # as the deferred handler does
+    started = subprocess.Popen
+
+    def start_then_stop(*args, **kwargs):  # the signal comes once the benchmark's process exists: an event, not a time
+        child = started(*args, **kwargs)
+        ctx.stop.signum = signal.SIGINT  # as the deferred handler records it
+        return child
+
+    monkeypatch.setattr(steps.subprocess, "Popen", start_then_stop)
     assert steps.bench(ctx, "plane", "none")  # it ran (and was cut): the caller then sees the stop
+    monkeypatch.undo()
     record = state.step("bench_plane")
     assert record["status"] == "pending" and record["error"] == "stopped by a signal"
     assert record.get("attempts", 0) == 0  # a cut run is not a failed attempt
@@ -167,3 +182,88 @@ def test_a_stop_signal_cuts_a_running_benchmark_which_waits_for_the_next_call(tm
     ctx = _context(state, steps.Budget(3600.0))
     assert steps.bench(ctx, "plane", "none")
     assert state.step("bench_plane")["status"] == "done" and (state.run_dir.results / "bench_plane.json").is_file()
+
+
+def test_a_campaign_state_of_the_wrong_shape_or_a_damaged_checkpoint_is_one_line(tmp_path, capsys):
+    from test_checkpoint_integrity import _flip_inside_a_tensor
+    from test_runner import one_iteration_checkpoint
+
+    run = tmp_path / "c"
+    args = [str(run), "--budget-s", "60", "--device", "cpu"]
+    run.mkdir()
+    good = json.loads(json.dumps({"plan": dataclasses.asdict(smoke()), "steps": {}, "quick_eval": {}, "durations": {},
+                                  "calls": []}))
+    for wrong, told in (({**good, "steps": []}, "'steps' is list, not a dict"),
+                        ({k: v for k, v in good.items() if k != "calls"}, "'calls' is missing, not a list"),
+                        ({**good, "steps": {"velocity": {"seconds": 3}}}, "step 'velocity' has no status"),
+                        ({**good, "plan": {**good["plan"], "iterations": "many"}}, "iterations must be a whole number"),
+                        ([1, 2], "it holds a list")):
+        (run / "campaign.json").write_text(json.dumps(wrong))
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert "is not a readable campaign state" in err and told in err and len(err.strip().splitlines()) == 1, err
+    (run / "campaign.json").write_text(json.dumps(good))
+    one_iteration_checkpoint(run / "train", "ppo")
+    _flip_inside_a_tensor(run / "train" / "model_1.pt", run / "train" / "model_2.pt")
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "the training run cannot continue: " in err and "model_2.pt' is damaged" in err
+    assert "move model_2.pt out of" in err and "(the one before is model_1.pt)" in err and len(err.splitlines()) == 1
+
+
+def test_a_call_that_crashes_or_fails_is_recorded_so(tmp_path, capsys, monkeypatch):
+    from slr_warp.campaign.run import run_campaign
+    from slr_warp.runners.checkpoint import CheckpointError
+
+    plan = dataclasses.replace(smoke(), bench=())
+    state = CampaignState.open(RunDir(tmp_path / "c"), plan)
+
+    def crash(ctx):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(steps, "train", crash)
+    with pytest.raises(RuntimeError, match="a bug"):  # a bug keeps its traceback, and the call says it crashed
+        run_campaign(state, "cpu", steps.Budget(3600.0), Console(quiet=True))
+    saved = json.loads((tmp_path / "c" / "campaign.json").read_text())
+    assert saved["calls"][-1]["outcome"] == "crashed: RuntimeError: a bug"
+
+    def damaged(ctx):
+        raise CheckpointError("'model_4.pt' is damaged: its record data/3 does not match its stored checksum")
+
+    monkeypatch.setattr(steps, "train", damaged)
+    assert run_campaign(state, "cpu", steps.Budget(3600.0), Console(quiet=True)) == 1
+    assert capsys.readouterr().err.strip() == (
+        "error: 'model_4.pt' is damaged: its record data/3 does not match its stored checksum")
+    saved = json.loads((tmp_path / "c" / "campaign.json").read_text())
+    assert saved["calls"][-1]["outcome"].startswith("failed: 'model_4.pt' is damaged")
+    assert "nothing pending" not in [call["outcome"] for call in saved["calls"]]
+
+
+def test_two_calls_on_one_campaign_the_second_is_refused(tmp_path, capsys):
+    from test_run_folder import _hold_lock
+
+    run = tmp_path / "c"
+    CampaignState.open(RunDir(run), smoke()).save()
+    holder = _hold_lock(run)
+    try:
+        assert main([str(run), "--budget-s", "60", "--device", "cpu"]) == 2
+        assert f"the campaign {run} is in use by process {holder.pid}" in capsys.readouterr().err
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def test_the_campaigns_training_folder_is_locked_while_it_trains(tmp_path):
+    from slr_warp.runners.run_folder import FolderInUse
+    from test_run_folder import _hold_lock
+
+    state = CampaignState.open(RunDir(tmp_path / "c"), dataclasses.replace(smoke(), bench=()))
+    state.begin_call(device="cpu")
+    holder = _hold_lock(state.run_dir.train)  # e.g. a train_slr.py --resume into RUN_DIR/train
+    try:
+        with pytest.raises(FolderInUse, match=f"the campaign's training run .* is in use by process {holder.pid}"):
+            steps.train(_context(state, steps.Budget(3600.0)))
+    finally:
+        holder.kill()
+        holder.wait()
+    assert not checkpoints(state.run_dir.train)

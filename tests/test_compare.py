@@ -49,7 +49,8 @@ def test_compare_rejects_unknown_methods():
 
 def test_a_rollout_too_small_for_the_minibatches_is_refused_at_once(tmp_path, capsys):
     assert main(["--num-envs", "1", "--steps-per-env", "2", "--device", "cpu", "--out", str(tmp_path / "c")]) == 2
-    assert "cannot fill PPO's 4 minibatches" in capsys.readouterr().err
+    assert "a rollout of 2 samples (--num-envs x algorithm.ppo.num_steps_per_env) cannot fill 4 minibatches" in (
+        capsys.readouterr().err)
     assert not (tmp_path / "c").exists()
 
 
@@ -69,8 +70,7 @@ def test_a_stop_signal_ends_the_whole_comparison_without_a_table(tmp_path):
         while not list((out / "ppo_s1").glob("events.out.tfevents.*")):  # the first run is training
             assert proc.poll() is None and time.time() < deadline, proc.communicate()
             time.sleep(0.2)
-        time.sleep(1.0)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signal.SIGINT)  # the run has logged its first iteration: training is under way
         stdout, stderr = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:

@@ -100,7 +100,7 @@ def test_a_reward_term_with_state_keeps_it_per_episode_and_saves_it_while_on():
 
 def test_the_networks_are_sized_by_the_env_built_or_only_configured(env):
     from slr_warp.algorithms.shapes import EnvShapes
-    from slr_warp.evaluation.loading import env_shapes
+    from slr_warp.runners.config import env_shapes
 
     assert EnvShapes.of(env) == env_shapes(env.cfg) == EnvShapes(45, 12, 10, privileged_dim=10, height_scan_dim=0)
 

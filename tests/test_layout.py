@@ -44,13 +44,35 @@ def imports(name: str, path: Path, known: set[str], module_level_only: bool) -> 
     return found
 
 
+BASE = ("slr_warp.checks", "slr_warp.signals", "slr_warp.outputs", "slr_warp.config_fields", "slr_warp.paths")
+"""Modules below everything else: they import nothing of the project, and anything may import them."""
+
+
+def test_base_modules_import_nothing_of_the_project():
+    mods = modules()
+    for name in BASE:
+        bad = imports(name, mods[name], set(mods), module_level_only=False) - {"slr_warp"}
+        assert not bad, f"{name} imports {sorted(bad)}"
+
+
 def test_kernels_and_terrains_import_nothing_from_the_env_or_the_learning_code():
     """They may read the robot's constants (``slr_warp.robots``), nothing else of the package."""
     mods = modules()
     for name, path in mods.items():
-        if name.startswith(("slr_warp.kernels", "slr_warp.terrains")) and not name.endswith(".cli"):
+        if name.startswith(("slr_warp.kernels", "slr_warp.terrains")):  # the terrain CLI included
             bad = {m for m in imports(name, path, set(mods), module_level_only=False)
-                   if not m.startswith(("slr_warp.kernels", "slr_warp.terrains", "slr_warp.robots"))}
+                   if not m.startswith(("slr_warp.kernels", "slr_warp.terrains", "slr_warp.robots", *BASE))}
+            assert not bad, f"{name} imports {sorted(bad)}"
+
+
+def test_only_the_command_lines_import_the_command_lines():
+    # slr_warp.cli is the top: what a command shares with the campaign, the tools or the terrain
+    # CLI lives below (slr_warp.checks, slr_warp.signals, runners.config.build_config);
+    # ``python -m slr_warp.campaign`` is the campaign command's alias
+    mods = modules()
+    for name, path in mods.items():
+        if not name.startswith("slr_warp.cli") and name != "slr_warp.campaign.__main__":
+            bad = {m for m in imports(name, path, set(mods), module_level_only=False) if m.startswith("slr_warp.cli")}
             assert not bad, f"{name} imports {sorted(bad)}"
 
 
@@ -171,3 +193,37 @@ def test_each_feature_launches_its_own_kernels_on_its_own_buffers(monkeypatch):
             if module.rpartition(".")[2] not in {here} | OTHER_KERNELS.get(here, set()):
                 problems.add(f"{type(host).__name__} (envs/{here}.py) launches {name} of {module}")
     assert not problems, "\n".join(sorted(problems))
+
+
+def _leaves(cls, prefix=""):
+    """(dotted key, field, type) of every field below config dataclass ``cls``, its sections opened."""
+    import dataclasses
+    import typing
+
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(hints[f.name]):
+            yield from _leaves(hints[f.name], f"{prefix}{f.name}.")
+        else:
+            yield f"{prefix}{f.name}", f, hints[f.name]
+
+
+def test_every_config_field_declares_its_valid_values():
+    # a field is added with its range or choices (slr_warp.config_fields), or with a type that
+    # lists its values (bool, Literal); the one check, config_problems, reads them
+    import typing
+
+    from slr_warp.campaign.plans import Plan
+    from slr_warp.config_fields import valid_of
+    from slr_warp.runners.config import TrainConfig
+
+    def lists_its_values(hint):
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        hint = args[0] if typing.get_origin(hint) in (typing.Union, type(int | None)) and len(args) == 1 else hint
+        return hint is bool or typing.get_origin(hint) is typing.Literal
+
+    keys = list(_leaves(TrainConfig)) + list(_leaves(Plan, "plan."))
+    undeclared = [key for key, f, hint in keys if valid_of(f) is None and not lists_its_values(hint)]
+    assert not undeclared, undeclared
+    assert len(keys) > 200  # the whole tree was walked: env, rewards, randomisation, algorithm, runner, plan
+

@@ -6,7 +6,7 @@ import signal
 import pytest
 import torch
 
-from slr_warp.cli.signals import interrupt_on_stop_signals
+from slr_warp.signals import interrupt_on_stop_signals
 from slr_warp.runners.non_finite import NonFiniteTraining, non_finite_entries
 from test_runner import make_runner, small_config
 
@@ -15,7 +15,10 @@ def _weights(runner):
     return {k: v.clone() for k, v in runner.alg.policy.state_dict().items()}
 
 
-def test_an_overflowing_reward_is_rolled_back_and_stops_the_run_without_a_nan_checkpoint(tmp_path):
+def test_an_overflowing_reward_is_rolled_back_and_stops_the_run_without_a_nan_checkpoint(tmp_path, monkeypatch):
+    import slr_warp.envs.go2_env as go2_env
+
+    monkeypatch.setattr(go2_env, "validate", lambda cfg: None)  # past the config's check, as an overflow inside
     cfg = small_config("slr")
     cfg.env.rewards.tracking_lin_vel = 1e39  # finite as a Python float, inf once in float32
     runner = make_runner(cfg, tmp_path / "run")
@@ -127,23 +130,26 @@ def test_values_that_would_spoil_a_run_are_refused_before_it_starts(tmp_path, ca
     assert not run.exists()
 
 
-def test_an_env_count_beyond_the_memory_is_refused_at_once(tmp_path, capsys):
-    import time
-
+def test_an_env_count_beyond_the_memory_is_refused_before_anything_is_built(tmp_path, capsys, monkeypatch):
+    import slr_warp.envs.factory as factory
     from slr_warp.cli.train import main as train_main
 
-    start = time.monotonic()
+    def no_env(*args, **kwargs):
+        raise AssertionError("the env was built before the memory was checked")
+
+    monkeypatch.setattr(factory, "make_env", no_env)
     code = train_main(["--device", "cpu", "--num-envs", "10000000", "--log-dir", str(tmp_path / "run")])
     err = capsys.readouterr().err
-    assert code == 2 and "--num-envs 10000000 needs at least" in err and "lower --num-envs" in err
-    assert time.monotonic() - start < 20 and not (tmp_path / "run").exists()
+    assert code == 2 and "10000000 envs (--num-envs) with env.observations.history_length 10 need at least" in err
+    assert "lower --num-envs" in err and len(err.strip().splitlines()) == 1 and not (tmp_path / "run").exists()
 
 
 def test_the_training_command_ends_with_one_line_when_learning_stays_non_finite(tmp_path, capsys, monkeypatch):
     from slr_warp.cli.train import main as train_main
     from slr_warp.runners import config as run_config
 
-    monkeypatch.setattr(run_config, "RANGE_RULES", ())  # let a bad value through, as a float32 overflow inside would
+    monkeypatch.setattr(run_config, "config_problems", lambda cfg, names=None: [])  # let a bad value through, as a
+    # float32 overflow inside would
     code = train_main(["--device", "cpu", "--num-envs", "4", "--terrain", "plane", "--algo", "ppo",
                        "--log-dir", str(tmp_path / "run"), "--set", "algorithm.ppo.num_steps_per_env=8",
                        "algorithm.ppo.gamma=1e30", "--save-interval", "1"])

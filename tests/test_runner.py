@@ -183,7 +183,7 @@ def test_cli_counts_must_be_positive_and_runs_are_not_overwritten(tmp_path, caps
     assert train_main(base + ["--max-iterations", "1", "--log-dir", str(run)]) == 0
     before = (run / "model_1.pt").read_bytes()
     assert train_main(base + ["--max-iterations", "1", "--log-dir", str(run), "--algo", "ppo"]) == 2
-    assert "already holds a run's checkpoints (model_1.pt" in capsys.readouterr().err
+    assert "already holds a run (config.json, model_1.pt)" in capsys.readouterr().err
     assert (run / "model_1.pt").read_bytes() == before
     blocker = tmp_path / "file"
     blocker.write_text("")
@@ -195,7 +195,7 @@ def test_stop_signal_interrupts_and_gives_the_shell_exit_code():
     import os
     import signal
 
-    from slr_warp.cli.signals import interrupt_on_stop_signals
+    from slr_warp.signals import interrupt_on_stop_signals
 
     before = signal.getsignal(signal.SIGTERM)
     with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
@@ -313,9 +313,9 @@ def test_cli_pd_gains_are_saved_used_and_must_match_on_resume(tmp_path, capsys):
     assert train_main(resume) == 2  # the paper's 20 / 0.5 is another configuration
     assert "env.kp" in capsys.readouterr().err
     assert train_main(args + ["--kp", "0"]) == 2
-    assert "kp and kd must be finite and > 0" in capsys.readouterr().err
+    assert "--kp (N m/rad) must be > 0, got 0.0" in capsys.readouterr().err
     assert train_main(args + ["--kd", "nan"]) == 2
-    assert "kp and kd must be finite and > 0" in capsys.readouterr().err
+    assert "--kd = nan is not a finite float32" in capsys.readouterr().err
     released = tmp_path / "released_control"
     args = ["--device", "cpu", "--num-envs", "2", "--max-iterations", "1", "--terrain", "plane",
             "--log-dir", str(released), "--control", "released", "--kd", "0.8"]

@@ -21,7 +21,7 @@ from rich.console import Console
 
 from slr_warp.campaign.state import CampaignState
 from slr_warp.runners.checkpoint import checkpoints_by_iteration as checkpoints
-from slr_warp.cli.signals import StopSignal
+from slr_warp.signals import StopSignal
 
 __all__ = ["Budget", "StepContext", "bench", "complete", "final_steps", "quick_eval", "train"]
 
@@ -115,10 +115,6 @@ def _run_until(command: list[str], stream, stop: StopSignal, deadline: float) ->
     child = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         while True:
-            try:
-                return child.wait(timeout=0.2)
-            except subprocess.TimeoutExpired:
-                pass
             if stop.signum is not None:
                 child.send_signal(signal.SIGINT)
                 try:
@@ -128,6 +124,10 @@ def _run_until(command: list[str], stream, stop: StopSignal, deadline: float) ->
                 return "stopped"
             if time.monotonic() > deadline:
                 return None
+            try:
+                return child.wait(timeout=0.2)
+            except subprocess.TimeoutExpired:
+                pass
     finally:
         if child.poll() is None:  # past the deadline, deaf to SIGINT, or a second signal came
             child.kill()
@@ -233,14 +233,22 @@ class _BudgetStop:
 
 
 def train(ctx: StepContext) -> str:
-    """Continue the training run to the plan's last iteration, within the budget.
+    """Continue the training run to the plan's last iteration, within the budget, holding the
+    training folder's lock (a ``train_slr.py`` on the same folder is refused meanwhile).
 
     Returns "done" (the last iteration is reached), "budget" (stopped for the next call) or
     "stopped" (a stop signal).
     """
+    from slr_warp.runners.run_folder import RunLock
+
+    train_dir = ctx.state.run_dir.train
+    with RunLock(train_dir, f"the campaign's training run {train_dir}"):
+        return _train(ctx)
+
+
+def _train(ctx: StepContext) -> str:
     import torch
 
-    from slr_warp.cli.train import build_parser, config_from_args
     from slr_warp.envs.factory import make_env
     from slr_warp.runners import checkpoint as ckpt
     from slr_warp.runners.on_policy_runner import OnPolicyRunner
@@ -256,7 +264,7 @@ def train(ctx: StepContext) -> str:
         ctx.say(f"training: needs ~{setup + first:.0f} s to build and run an iteration, "
                 f"{ctx.budget.left():.0f} s left: next call")
         return "budget"
-    cfg = config_from_args(build_parser().parse_args(plan.train_command(ctx.device)))
+    cfg = plan.train_config()
     start = time.monotonic()
     state = None
     if held:

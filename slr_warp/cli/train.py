@@ -7,10 +7,10 @@ import sys
 import time
 from pathlib import Path
 
-from slr_warp.algorithms.config import ARCHITECTURE_FIELDS, ARCHITECTURES
-from slr_warp.cli.checks import number_problems, start_device, unwritable
-from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, SPAWNS, TERMINATIONS, validate
-from slr_warp.runners.config import ALGORITHMS, TrainConfig, train_config
+from slr_warp.algorithms.config import ARCHITECTURES
+from slr_warp.checks import unwritable
+from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, SPAWNS, TERMINATIONS
+from slr_warp.runners.config import ALGORITHMS, ConfigError, TrainConfig, build_config
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -60,156 +60,119 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-class ConfigError(ValueError):
-    """Flags that give no runnable configuration (one line, naming what to change)."""
-
-
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    """The run's configuration from parsed ``train_slr.py`` flags: the method's paper defaults,
-    then the presets (randomisation, termination, spawn, control, network sizes), the gains, ``--set`` and the loop flags. Raises :class:`ConfigError` for a
-    configuration that cannot run, before anything is built."""
-    problems = number_problems({"--num-envs": (args.num_envs, ">=1"), "--max-iterations": (args.max_iterations, ">=1"),
-                                "--save-interval": (args.save_interval, ">=1")})
-    if problems:
-        raise ConfigError(problems[0])
-    cfg = train_config(args.algo, num_envs=args.num_envs, seed=args.seed, terrain=args.terrain)
-    cfg.env.randomization = RANDOMIZATIONS[args.randomization]()
-    cfg.env.termination = TERMINATIONS[args.termination]()
-    cfg.env.init_state = SPAWNS[args.spawn]()
-    for name, value in CONTROLS[args.control].items():
-        setattr(cfg.env, name, value)
-    if args.arch is not None:
-        preset = ARCHITECTURES[args.arch]()
-        for name in ARCHITECTURE_FIELDS:
-            setattr(cfg.algorithm.network, name, getattr(preset, name))
-    for name in ("kp", "kd"):
-        if getattr(args, name) is not None:
-            setattr(cfg.env, name, getattr(args, name))
-    cfg.env.non_colliding_geoms = tuple(args.non_colliding)
-    from slr_warp.cli.overrides import OverrideError, apply_overrides
-
-    try:
-        apply_overrides(cfg, args.overrides)
-    except OverrideError as exc:
-        raise ConfigError(str(exc)) from exc
-    try:
-        validate(cfg.env)
-    except ValueError as exc:
-        raise ConfigError(f"the environment config cannot run: {exc}") from exc
-    from slr_warp.robots.go2 import leg_geoms
-
-    cfg.env.non_colliding_geoms = leg_geoms(cfg.env.non_colliding_geoms)  # saved as geom names
-    if args.max_iterations is not None:
-        cfg.runner.max_iterations = args.max_iterations
-    if args.save_interval is not None:
-        cfg.runner.save_interval = args.save_interval
-    cfg.runner.capture_policy = args.capture_policy
-    cfg.runner.capture_update = args.capture_update
-    from slr_warp.runners.config import config_problems
-
-    problems = config_problems(cfg)
-    if problems:
-        raise ConfigError(problems[0])
-    from slr_warp.terrains.config import spec_problem
-
-    problem = spec_problem(cfg.terrain)
-    samples, minibatches = cfg.env.num_envs * cfg.algorithm.ppo.num_steps_per_env, cfg.algorithm.ppo.num_mini_batches
-    if problem is None and samples < minibatches:
-        problem = (f"a rollout of {samples} samples (--num-envs x algorithm.ppo.num_steps_per_env) cannot fill "
-                   f"{minibatches} minibatches (algorithm.ppo.num_mini_batches)")
-    if problem:
-        raise ConfigError(problem)
-    return cfg
-
-
-def memory_problem(cfg: TrainConfig, device: str) -> str | None:
-    """Why ``cfg.env.num_envs`` cannot fit the device's memory (a lower-bound estimate), or None."""
-    from slr_warp.runners.config import memory_estimate_bytes
-
-    need = memory_estimate_bytes(cfg)
-    if device.startswith("cuda"):
-        import torch
-
-        have, where = torch.cuda.get_device_properties(device).total_memory, f"the GPU's ({device})"
-    else:
-        import os
-
-        have, where = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"), "this machine's"
-    if need <= have:
-        return None
-    gib = 1024 ** 3
-    return (f"--num-envs {cfg.env.num_envs} needs at least {need / gib:.0f} GiB (rollout storage and simulation "
-            f"state), more than {where} {have / gib:.0f} GiB: lower --num-envs")
-
-
-def _later_checkpoints(resume: Path, log_dir: Path) -> str | None:
-    """Why resuming ``resume`` into ``log_dir`` would overwrite checkpoints of later iterations, or None."""
-    from slr_warp.runners.checkpoint import checkpoints_by_iteration
-
-    started = {path.name: it for it, path in checkpoints_by_iteration(resume.parent).items()}.get(resume.name)
-    if started is None:
-        return None
-    later = [path for it, path in checkpoints_by_iteration(log_dir).items() if it > started]
-    if not later:
-        return None
-    return (f"{log_dir} holds later checkpoints ({later[-1].name}): resuming {resume.name} there would overwrite "
-            f"them; pass --log-dir NEW_FOLDER to branch off from {resume.name}, or --resume {later[-1]}")
+    """The run's configuration from parsed ``train_slr.py`` flags (:func:`build_config`); raises
+    :class:`ConfigError` for a configuration that cannot run, before anything is built."""
+    return build_config(args.algo, num_envs=args.num_envs, seed=args.seed, terrain=args.terrain,
+                        randomization=args.randomization, control=args.control, termination=args.termination,
+                        spawn=args.spawn, arch=args.arch, kp=args.kp, kd=args.kd, non_colliding=args.non_colliding,
+                        overrides=args.overrides, max_iterations=args.max_iterations,
+                        save_interval=args.save_interval, capture_policy=args.capture_policy,
+                        capture_update=args.capture_update)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from slr_warp.signals import run_command
+
+    return run_command(lambda stop: _train(args, stop), "train_slr.py")
+
+
+def _error(text: str, code: int = 2) -> int:
+    print(f"error: {text}", file=sys.stderr)
+    return code
+
+
+def _train(args: argparse.Namespace, stop) -> int:
+    """The command after parsing: every check first (config, device, memory, checkpoint, folder),
+    then the run. ``stop``: the command's :class:`~slr_warp.signals.StopSignal`."""
     try:
         cfg = config_from_args(args)
     except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(str(exc))
+    from slr_warp.envs.device import start_device
+
     device, problem = start_device(args.device, args.verbose)
     if problem:
-        print(f"error: {problem}", file=sys.stderr)
-        return 2
-    problem = memory_problem(cfg, device)
+        return _error(problem)
+    from slr_warp.runners.memory import memory_problem
+
+    problem = memory_problem(cfg, device)  # before anything is allocated
     if problem:
-        print(f"error: {problem}", file=sys.stderr)
-        return 2
+        return _error(problem)
     from slr_warp.runners import checkpoint as ckpt
 
     resumed = None
-    if args.resume:  # a missing, foreign or mismatched checkpoint is refused before anything is built
+    if args.resume:  # a missing, damaged, non-finite, foreign or mismatched checkpoint: refused before anything
         try:
             resumed = ckpt.read(Path(args.resume))
             ckpt.check_compatible(resumed, cfg)
+            int(resumed["iteration"])
         except ckpt.CheckpointError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+            return _error(str(exc))
+        except (KeyError, TypeError, ValueError):
+            return _error(f"'{args.resume}' stores no iteration: it was not written by slr-warp's trainer")
     from_weights = resumed is not None and ckpt.starts_from_weights(resumed)
     if from_weights:  # an imported policy: a new run that starts from its weights
         cfg.runner.init_weights = str(Path(args.resume).resolve())
     elif resumed is not None:  # a resumed run keeps the record of where it started
         import json
 
-        cfg.runner.init_weights = json.loads(resumed["config"]).get("runner", {}).get("init_weights", "")
-    if args.resume and not from_weights:
+        cfg.runner.init_weights = json.loads(resumed["config"]).get("runner", {}).get("init_weights") or None
+    if resumed is not None and not from_weights:
         log_dir = Path(args.log_dir) if args.log_dir else Path(args.resume).resolve().parent
-        problem = _later_checkpoints(Path(args.resume), log_dir)
-        if problem:
-            print(f"error: {problem}", file=sys.stderr)
-            return 2
     else:
         log_dir = Path(args.log_dir or f"runs/{args.algo}_{time.strftime('%Y%m%d_%H%M%S')}")
-        held = sorted(log_dir.glob("model_*.pt")) if log_dir.is_dir() else []
-        if held:
-            print(f"error: --log-dir {log_dir} already holds a run's checkpoints ({held[0].name}, ...): pass "
-                  f"--resume {log_dir}/model_N.pt to continue it, or another --log-dir for a new run", file=sys.stderr)
-            return 2
-    problem = unwritable(log_dir, keep=False)  # the runner makes the folder once training starts
+    problem = unwritable(log_dir, keep=False)  # the lock makes the folder once everything else is known good
     if problem:
-        print(f"error: cannot write the run to '{log_dir}': {problem}", file=sys.stderr)
-        return 2
-    from slr_warp.envs.factory import TerrainSpecError, make_env
+        return _error(f"cannot write the run to '{log_dir}': {problem}")
     from slr_warp.runners import distributed as dist_mod
-    from slr_warp.runners.on_policy_runner import OnPolicyRunner
 
     distributed, device = dist_mod.from_environment(device)
+    lock = None
+    made = [p for p in (log_dir, *log_dir.parents) if not p.exists()]  # deepest first
+    try:
+        problem = None
+        if distributed is None or distributed.is_main:  # rank 0 writes the folder
+            lock, problem = _claim(log_dir, args, None if from_weights else resumed, cfg)
+        if distributed is not None:
+            problem = distributed.from_main(problem)
+        if problem:
+            return _error(problem)
+        return _run(args, cfg, device, log_dir, resumed, distributed, stop)
+    finally:
+        if lock is not None:
+            lock.release()
+        for folder in made:  # refused or stopped before anything was written: no folder is left
+            if folder.is_dir() and not any(folder.iterdir()):
+                folder.rmdir()
+
+
+def _claim(log_dir: Path, args, resumed, cfg):
+    """(the lock of ``log_dir``, or None; why the run may not write there, or None)."""
+    from slr_warp.runners.run_folder import FolderInUse, RunLock, held_run, resume_problem
+
+    lock = RunLock(log_dir, f"--log-dir {log_dir}")
+    try:
+        lock.acquire()
+    except FolderInUse as exc:
+        return None, str(exc)
+    if resumed is not None:
+        problem = resume_problem(Path(args.resume), int(resumed["iteration"]), resumed["config"], log_dir, cfg)
+    elif held := held_run(log_dir):
+        problem = (f"--log-dir {log_dir} already holds a run ({', '.join(held[:2])}{', ...' if len(held) > 2 else ''}): "
+                   f"pass --resume {log_dir}/model_N.pt to continue it, or another --log-dir for a new run")
+    else:
+        problem = None
+    return lock, problem
+
+
+def _run(args, cfg, device: str, log_dir: Path, resumed, distributed, stop) -> int:
+    """Build the env and the runner, resume, train; the folder is this process's."""
+    from slr_warp.envs.factory import TerrainSpecError, make_env
+    from slr_warp.runners import checkpoint as ckpt
+    from slr_warp.runners.on_policy_runner import OnPolicyRunner
+
     rank = distributed.rank if distributed is not None else 0
     import torch
 
@@ -220,18 +183,13 @@ def main(argv: list[str] | None = None) -> int:
         with compile_notice():
             env = make_env(cfg, device, seed_offset=rank)
     except TerrainSpecError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("stopped while building the environment: nothing was written", file=sys.stderr)
-        return 130
+        return _error(str(exc))
     runner = OnPolicyRunner(env, cfg, log_dir, distributed=distributed)
     if args.resume:
         try:
             runner.load(args.resume, resumed)
         except ckpt.CheckpointError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+            return _error(str(exc))
     remaining = cfg.runner.max_iterations - runner.iteration
     if remaining <= 0:
         print(f"nothing to do: the checkpoint is at iteration {runner.iteration} >= --max-iterations")
@@ -242,22 +200,22 @@ def main(argv: list[str] | None = None) -> int:
             f"training {cfg.algo} on {env.num_envs} envs{ranks} ({device}), terrain {cfg.terrain}, "
             f"iterations {runner.iteration}..{cfg.runner.max_iterations}, logs in {log_dir}"
         )
-    from slr_warp.cli.signals import interrupt_on_stop_signals
     from slr_warp.runners.non_finite import NonFiniteTraining
 
     try:
         # SIGINT / SIGTERM: finish the iteration, checkpoint, exit; a second signal: exit at once
-        with interrupt_on_stop_signals(defer=True) as stop:
+        with stop.deferred():
             runner.learn(remaining, stop=stop)
-    except NonFiniteTraining as exc:
+    except (NonFiniteTraining, OSError) as exc:  # non-finite learning; a full disk, a folder gone
         if distributed is not None:
             distributed.close(synchronize=False)
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return _error(str(exc), 1)
     except BaseException:
         if distributed is not None:
             distributed.close(synchronize=False)
         raise
+    if stop.exit_code is not None and runner.is_main:
+        print(f"train_slr.py: stopped at iteration {runner.iteration}", file=sys.stderr)
     if distributed is not None:
         if runner.is_main:
             runner.writer.close()

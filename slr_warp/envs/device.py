@@ -44,6 +44,17 @@ def resolve_device(name: str) -> str:
     raise DeviceError(f"unknown device '{name}': use 'cpu', 'cuda' or 'cuda:N'")
 
 
+def start_device(name: str, verbose: bool = False) -> tuple[str | None, str | None]:
+    """Hide Warp's start-up messages (unless ``verbose``) and resolve the device ``name``:
+    ``(device, None)``, or ``(None, the one-line error)`` for a device that cannot be used."""
+    if not verbose:
+        hide_warp_messages()
+    try:
+        return resolve_device(name), None
+    except DeviceError as exc:
+        return None, str(exc)
+
+
 def hide_warp_messages() -> None:
     """Show only Warp's warnings and errors: no start-up banner, no line per kernel module loaded.
 
@@ -58,16 +69,24 @@ def hide_warp_messages() -> None:
 @contextlib.contextmanager
 def compile_notice(after_s: float = 15.0):
     """Inside the block (building an environment), say on stderr once ``after_s`` seconds have
-    passed that the Warp kernels are being compiled, since Warp's own lines are hidden."""
+    passed that the Warp kernels are being compiled, since Warp's own lines are hidden; a block
+    that took longer always ends with the notice said and how long it took."""
     import sys
     import threading
     import time
 
     start = time.monotonic()
-    timer = threading.Timer(after_s, lambda: print(
-        f"still starting after {after_s:.0f} s: the first run of this code on a machine compiles its Warp kernels "
-        "(1-3 min on a CPU, about 2.5 min on a GPU; later runs load them from Warp's kernel cache, and "
-        "slr-precompile fills it beforehand)...", file=sys.stderr, flush=True))
+    lock, said = threading.Lock(), []
+
+    def notice():
+        with lock:
+            if not said:
+                said.append(True)
+                print(f"still starting after {after_s:.0f} s: the first run of this code on a machine compiles its Warp "
+                      "kernels (1-3 min on a CPU, about 2.5 min on a GPU; later runs load them from Warp's kernel "
+                      "cache, and slr-precompile fills it beforehand)...", file=sys.stderr, flush=True)
+
+    timer = threading.Timer(after_s, notice)
     timer.daemon = True
     timer.start()
     try:
@@ -75,6 +94,7 @@ def compile_notice(after_s: float = 15.0):
     finally:
         timer.cancel()
         if time.monotonic() - start > after_s:
+            notice()  # if the timer's thread did not get to it
             print(f"started in {time.monotonic() - start:.0f} s", file=sys.stderr, flush=True)
 
 

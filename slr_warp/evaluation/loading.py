@@ -21,25 +21,17 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from slr_warp.algorithms.shapes import EnvShapes
 from slr_warp.envs.config import EnvConfig, go2_env, validate
 from slr_warp.envs.observations import OBS_DIM
 from slr_warp.envs.pd_control import joint_action_scales
-from slr_warp.envs.privileged import PRIVILEGED_DIM
-from slr_warp.kernels.terrain_height import SCAN_X, SCAN_Y
 from slr_warp.robots.go2 import JOINT_COUNT as ACTION_DIM
 from slr_warp.runners import checkpoint as ckpt
-from slr_warp.runners.config import TrainConfig, from_dict
+from slr_warp.runners.config import TrainConfig, env_shapes, from_dict
 
-
-def env_shapes(env_cfg: EnvConfig) -> EnvShapes:
-    """The sizes of the Go2Env that ``env_cfg`` builds (``EnvShapes.of`` that env), without building it."""
-    scan = len(SCAN_X) * len(SCAN_Y) if env_cfg.height_scan else 0
-    return EnvShapes(OBS_DIM, ACTION_DIM, env_cfg.observations.history_length, PRIVILEGED_DIM, scan)
 
 __all__ = [
     "EvaluationError", "LoadedActor", "has_latent", "is_torchscript", "load_actor", "load_policy",
-    "require_latent",
+    "read_checkpoint", "require_latent",
 ]
 
 
@@ -63,14 +55,8 @@ def load_policy(checkpoint_path: str | Path, device: str | torch.device = "cpu")
     from slr_warp.algorithms.factory import build_algorithm
 
     path = Path(checkpoint_path)
+    state, cfg = read_checkpoint(path, device)
     try:
-        state = ckpt.read(path, map_location=device)
-    except ckpt.CheckpointError as exc:
-        raise EvaluationError(str(exc)) from exc
-    if not isinstance(state, dict) or "config" not in state or "algorithm" not in state:
-        raise EvaluationError(f"'{path}' is not a slr-warp training checkpoint (no saved config or algorithm)")
-    try:
-        cfg = from_dict(json.loads(state["config"]))
         alg = build_algorithm(cfg.algorithm, env_shapes(cfg.env), device)
         alg.policy.load_state_dict(state["algorithm"]["model"])
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
@@ -78,6 +64,27 @@ def load_policy(checkpoint_path: str | Path, device: str | torch.device = "cpu")
     policy = alg.policy.eval()
     policy.requires_grad_(False)
     return policy, cfg
+
+
+def read_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> tuple[dict, TrainConfig]:
+    """(the checkpoint's contents, its run's config), read whole: its records' checksums, finite
+    weights (:func:`slr_warp.runners.checkpoint.read`) and the saved config.
+
+    Raises:
+        EvaluationError: the file is missing, damaged, non-finite or not a slr-warp training checkpoint.
+    """
+    path = Path(path)
+    try:
+        state = ckpt.read(path, map_location=device)
+    except ckpt.CheckpointError as exc:
+        raise EvaluationError(str(exc)) from exc
+    if "config" not in state or "algorithm" not in state or "model" not in state["algorithm"]:
+        raise EvaluationError(f"'{path}' is not a slr-warp training checkpoint (no saved config or weights)")
+    try:
+        cfg = from_dict(json.loads(state["config"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise EvaluationError(f"'{path}' holds a config that is no run's ({exc})") from exc
+    return state, cfg
 
 
 def has_latent(policy: nn.Module) -> bool:

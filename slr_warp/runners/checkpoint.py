@@ -1,17 +1,16 @@
-"""Checkpoints: written atomically, read with ``weights_only=True``."""
+"""Checkpoints: written atomically (:mod:`slr_warp.outputs`), read with ``weights_only=True``."""
 
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from slr_warp.outputs import replace_atomically, write_text_atomic  # noqa: F401 - also ckpt.write_text_atomic
 from slr_warp.runners.config import config_differences, to_dict, train_config
 
 
@@ -34,29 +33,6 @@ class CheckpointError(ValueError):
     """A checkpoint cannot be used for this run."""
 
 
-def replace_atomically(path: Path, write) -> None:
-    """Call ``write(tmp_path)`` on a temporary file beside ``path``, then rename it over ``path``
-    (readers see the old file or the new one, never a partial one)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; files get the modes open() would give
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def write_atomic(path: Path, payload: dict[str, Any]) -> None:
     """``torch.save`` ``payload`` to ``path`` atomically."""
     replace_atomically(path, lambda tmp: torch.save(payload, tmp))
@@ -71,13 +47,11 @@ def remove_stale_temporaries(folder: Path) -> list[Path]:
     return stale
 
 
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically."""
-    replace_atomically(path, lambda tmp: Path(tmp).write_text(text))
-
-
 def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
-    """Load a checkpoint written by :func:`write_atomic` (tensors and plain containers only)."""
+    """Load a checkpoint written by :func:`write_atomic` (tensors and plain containers only).
+
+    Raises :class:`CheckpointError` (one line) for a missing, foreign or damaged file (every record
+    against its CRC-32) and for non-finite weights or optimiser state."""
     path = Path(path)
     if path.is_dir():
         found = sorted(path.glob("model_*.pt"), key=lambda p: p.stat().st_mtime)
@@ -95,15 +69,23 @@ def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]
             damaged = archive.testzip()  # every record against the CRC-32 torch.save stored with it
         except (zipfile.BadZipFile, OSError, EOFError) as exc:
             damaged = f"the archive ({exc})"
-    if damaged:
-        raise CheckpointError(f"'{path}' is damaged: {damaged} does not match its stored checksum (a corrupt or "
-                              "partly copied file); use another checkpoint of the run")
+    if damaged:  # a record is named inside the archive's folder, which torch.save named after the temporary file
+        record = damaged.split("/", 1)[-1]
+        raise CheckpointError(f"'{path}' is damaged: its record {record} does not match its stored checksum (a "
+                              "corrupt or partly copied file); use another checkpoint of the run")
     try:
         state = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:  # corrupt file, foreign pickle, ...
         raise CheckpointError(f"'{path}' is not a readable slr-warp checkpoint: {exc}") from exc
     if not isinstance(state, dict):
         raise CheckpointError(f"'{path}' holds a {type(state).__name__}, not an slr-warp checkpoint (a dict)")
+    from slr_warp.runners.non_finite import non_finite_entries
+
+    bad = non_finite_entries(state.get("algorithm", {}))
+    if bad:  # a NaN weight would evaluate, export or resume into NaN
+        more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
+        raise CheckpointError(f"'{path}' holds non-finite (NaN or infinite) weights in {', '.join(bad[:3])}{more}: it "
+                              "cannot be evaluated, exported or resumed; use an earlier checkpoint of the run")
     return state
 
 
