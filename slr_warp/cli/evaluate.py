@@ -94,9 +94,13 @@ def build_parser() -> argparse.ArgumentParser:
     vi.add_argument("policy", help="checkpoint or exported TorchScript policy (.pt)")
     vi.add_argument("--device", default="cpu", help="where the policy and the env run (default: cpu)")
     vi.add_argument("--out", default=None, help=".mp4 or .gif (default: <policy folder>/walk.mp4)")
-    vi.add_argument("--robots", type=int, default=1, help="robots drawn side by side")
-    vi.add_argument("--terrain", default="plane", help="plane, a preset (flat, rough, all-types, analysis), "
-                                                      "'tests' (the terrain-test tracks) or a .usda scene")
+    vi.add_argument("--robots", type=int, default=None, help="robots drawn side by side (default: 1, or one per "
+                                                             "--track)")
+    vi.add_argument("--terrain", default=None, help="plane (the default), a preset (flat, rough, all-types, "
+                                                    "analysis), 'tests' (the terrain-test tracks) or a .usda scene")
+    vi.add_argument("--track", action="append", default=None, metavar="KIND[:KEY=VALUE,...]",
+                    help="a terrain-test track (repeatable, as for 'terrain'; implies --terrain tests), e.g. "
+                         "stairs_up or step:height=0.2")
     vi.add_argument("--command", action="append", default=None, metavar="VX,VY,YAW:SECONDS",
                     help="command segment (repeatable), e.g. 0.5,0,0:4; default: walk, turn, side-step, stand")
     vi.add_argument("--width", type=int, default=640, help="width of one robot's picture [px]")
@@ -202,12 +206,15 @@ def _play(args: argparse.Namespace) -> None:
 
 def _video(args: argparse.Namespace) -> None:
     from slr_warp.evaluation.play import DEFAULT_SCRIPT, parse_segment
+    from slr_warp.evaluation.terrain_suite import parse_track
     from slr_warp.evaluation.video import VideoProtocol, record_video
 
     script = tuple(parse_segment(text) for text in args.command) if args.command else DEFAULT_SCRIPT
     out = Path(args.out) if args.out else Path(args.policy).resolve().parent / "walk.mp4"
-    protocol = VideoProtocol(robots=args.robots, width=args.width, height=args.height, fps=args.fps)
-    summary = record_video(args.policy, out, script, protocol, args.terrain, args.device, args.seed)
+    tracks = [parse_track(text) for text in args.track] if args.track else None
+    robots = args.robots or (len(tracks) if tracks else 1)
+    protocol = VideoProtocol(robots=robots, width=args.width, height=args.height, fps=args.fps)
+    summary = record_video(args.policy, out, script, protocol, _video_terrain(args), args.device, args.seed, tracks)
     print(f"wrote {summary['frames']} frames at {summary['fps']:g} fps ({summary['size'][0]} x {summary['size'][1]} px), "
           f"falls per robot {summary['falls']}, base moved {', '.join(f'{m:.2f}' for m in summary['base_moved_m'])} m")
     _print_report({"video": out})
@@ -322,7 +329,7 @@ def _curves_problems(args: argparse.Namespace) -> list[str]:
     return problems
 
 
-def _rollout_problems(args: argparse.Namespace, suffixes: tuple[str, ...], what: str) -> list[str]:
+def _rollout_problems(args: argparse.Namespace, suffixes: tuple[str, ...], what: str, terrain: str) -> list[str]:
     """The checks of ``play`` and ``video``: the policy file, ``--out``'s suffix, the terrain, the
     command segments."""
     from slr_warp.cli.checks import input_problems
@@ -333,7 +340,7 @@ def _rollout_problems(args: argparse.Namespace, suffixes: tuple[str, ...], what:
     if args.out and not args.out.lower().endswith(suffixes):
         ending = ", ".join(suffixes[:-1]) + " or " + suffixes[-1]
         problems.append(f"--out {args.out!r}: {what}, give a path ending in {ending}")
-    if args.terrain != "tests" and (terrain_problem := spec_problem(args.terrain)):
+    if terrain != "tests" and (terrain_problem := spec_problem(terrain)):
         problems.append(f"{terrain_problem} (or tests: the terrain-test tracks)")
     for text in args.command or ():
         try:
@@ -344,11 +351,31 @@ def _rollout_problems(args: argparse.Namespace, suffixes: tuple[str, ...], what:
 
 
 def _play_problems(args: argparse.Namespace) -> list[str]:
-    return _rollout_problems(args, (".usda", ".usdc", ".usd"), "the recording is a USD file")
+    return _rollout_problems(args, (".usda", ".usdc", ".usd"), "the recording is a USD file", args.terrain)
+
+
+def _video_terrain(args: argparse.Namespace) -> str:
+    """``--terrain``, ``tests`` where tracks are given, ``plane`` by default."""
+    return "tests" if args.track else args.terrain or "plane"
 
 
 def _video_problems(args: argparse.Namespace) -> list[str]:
-    return _rollout_problems(args, (".mp4", ".gif"), "the video is written as .mp4 or .gif")
+    from slr_warp.evaluation.terrain_suite import parse_track
+
+    problems = _rollout_problems(args, (".mp4", ".gif"), "the video is written as .mp4 or .gif", _video_terrain(args))
+    if not args.track:
+        return problems
+    if args.terrain not in (None, "tests"):
+        problems.append(f"--track lays the terrain-test tracks: leave out --terrain {args.terrain} (or give tests)")
+    for text in args.track:
+        try:
+            parse_track(text)
+        except ValueError as exc:
+            problems.append(f"--track: {exc}")
+    if args.robots is not None and args.robots % len(args.track):
+        problems.append(f"--robots {args.robots}: the robots are shared out evenly over the {len(args.track)} "
+                        "tracks, give a multiple of their number")
+    return problems
 
 
 def _sim2sim_problems(args: argparse.Namespace) -> list[str]:

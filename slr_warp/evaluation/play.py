@@ -24,14 +24,15 @@ from slr_warp.evaluation.rollout import duration_steps, evaluation_config, scrip
 __all__ = ["CommandSegment", "DEFAULT_SCRIPT", "parse_segment", "record_usd"]
 
 
-def _ground(spec: str, seed: int):
-    """``terrain_from_spec``, plus ``"tests"``: the terrain-test tracks (robots spread over them)."""
+def _ground(spec: str, seed: int, tracks=None):
+    """``terrain_from_spec``, plus ``"tests"``: the terrain-test tracks, ``tracks`` (``TrackSpec``s)
+    or the default suite, with the robots spread over them in equal blocks."""
     from slr_warp.envs.terrain import HeightfieldTerrain, terrain_from_spec
 
     if spec == "tests":
         from slr_warp.evaluation.terrain_suite import build_test_terrain, default_suite
 
-        return HeightfieldTerrain(build_test_terrain(default_suite(), seed=seed).terrain, curriculum=False)
+        return HeightfieldTerrain(build_test_terrain(tracks or default_suite(), seed=seed).terrain, curriculum=False)
     return terrain_from_spec(spec, seed=seed)
 
 

@@ -1,11 +1,13 @@
 """A video of a policy walking: the rollout of ``play`` rendered with MuJoCo's offscreen renderer.
 
 The policy runs in the evaluation env (Newton, any device) with a command script; every
-``policy steps / fps`` steps the robots' generalised positions are kept. The frames are then
-drawn by ``mujoco.Renderer`` from the same MJCF (``assets/go2/go2.xml``) with the ground (a plane,
-or the terrain's heightfield) and a camera that follows each robot; several robots are drawn
-side by side, one tile each, with the command of the moment written on every frame. MP4 is
-written through imageio's ffmpeg plugin, GIF through its Pillow plugin.
+``policy steps / fps`` steps the robots' generalised positions are kept, with the base velocity
+measured over the last ``MEASURED_S``. The frames are then drawn by ``mujoco.Renderer`` from the
+same MJCF (``assets/go2/go2.xml``) in the scene of :mod:`slr_warp.evaluation.video_scene`: the
+ground (a plane, or the terrain's heightfield), lights and a camera that follow each robot;
+several robots are drawn side by side, one tile each, with the command of the moment and the
+measured velocity written on every tile. MP4 is written through imageio's ffmpeg plugin, GIF
+through its Pillow plugin.
 
 Headless rendering needs an OpenGL backend: ``MUJOCO_GL=egl`` (the default here: NVIDIA's EGL
 on a GPU machine, Mesa's software EGL on a CPU machine), ``osmesa`` or, with a display, ``glfw``.
@@ -29,6 +31,10 @@ from slr_warp.evaluation.rollout import duration_steps, evaluation_config, scrip
 __all__ = ["VideoProtocol", "record_video", "render_frames"]
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
+MEASURED_S = 0.5
+"""The caption's measured velocity is the mean over this many seconds of policy steps, up to the frame."""
+AZIMUTH_DEG, TRACKS_AZIMUTH_DEG = 135.0, 15.0
+"""The camera's default headings (see :class:`VideoProtocol`) [deg]."""
 
 
 @dataclass(frozen=True)
@@ -40,8 +46,11 @@ class VideoProtocol:
         width, height: size of one robot's tile [px].
         fps: frames per second of the video (the policy runs at 50 Hz; every k-th step is drawn).
         distance, elevation_deg, azimuth_deg: the following camera: distance from the base [m],
-            angle above the horizon and heading (0: looking along +x from behind... see MuJoCo's
-            ``mjvCamera``) [deg].
+            angle above the horizon (negative: looking down; raised where a terrain would hide
+            the robot) and heading of the line of sight (MuJoCo's ``mjvCamera``: 0 looks along
+            +x, 90 along +y) [deg]. None: 135, a three-quarter view of a robot walking along
+            +x from its front right; on the terrain-test tracks 15, from behind, since the
+            neighbouring tracks' walls would block a view from the side.
     """
 
     robots: int = 1
@@ -50,7 +59,7 @@ class VideoProtocol:
     fps: int = 25
     distance: float = 2.2
     elevation_deg: float = -20.0
-    azimuth_deg: float = 135.0
+    azimuth_deg: float | None = None
 
     def __post_init__(self) -> None:
         if self.robots < 1 or self.width < 16 or self.height < 16 or self.fps < 1:
@@ -58,31 +67,41 @@ class VideoProtocol:
 
 
 def _rollout(policy_path, script: Sequence[CommandSegment], protocol: VideoProtocol, terrain: str, device: str,
-             seed: int) -> dict[str, Any]:
-    """Run the script; returns kept MuJoCo qpos (F, R, 19), commands (F, 3), times (F,), falls (R,)."""
+             seed: int, tracks=None) -> dict[str, Any]:
+    """Run the script; returns kept MuJoCo qpos (F, R, 19), commands (F, 3), measured base-frame
+    (vx, vy, yaw rate) (F, R, 3) averaged over MEASURED_S, times (F,), falls (R,), the ground and fps."""
+    from collections import deque
+
     from slr_warp.envs.go2_env import Go2Env
     from slr_warp.evaluation.play import _ground
 
     actor = load_actor(policy_path, device)
     duration = sum(s.duration_s for s in script)
     cfg = scripted_commands_config(evaluation_config(actor.env_cfg, protocol.robots, seed=seed, duration_s=duration))
-    ground = _ground(terrain, seed)
+    ground = _ground(terrain, seed, tracks)
     env = Go2Env(cfg, device=device, terrain=ground)
     stride = max(1, int(round(1.0 / (cfg.policy_dt * protocol.fps))))
     steps = sum(duration_steps(s.duration_s, cfg.policy_dt) for s in script)
     env.reset()
-    qpos, commands, times = [], [], []
+    qpos, commands, measured, times = [], [], [], []
+    recent = deque(maxlen=max(1, int(round(MEASURED_S / cfg.policy_dt))))
     falls = torch.zeros(protocol.robots, dtype=torch.int64)
     step = 0
+
+    def measure():
+        lin, ang = env.base_lin_vel_t, env.base_ang_vel_t
+        recent.append(torch.stack((lin[:, 0], lin[:, 1], ang[:, 2]), -1).cpu().numpy().astype(np.float64))
 
     def keep(command):
         q = env.state_0.joint_q.numpy().reshape(protocol.robots, -1).astype(np.float64)
         q = np.concatenate([q[:, :3], q[:, 6:7], q[:, 3:6], q[:, 7:]], axis=1)  # Newton's (x,y,z,w) -> (w,x,y,z)
         qpos.append(q)
         commands.append(np.array(command, dtype=np.float64))
+        measured.append(np.mean(recent, axis=0))
         times.append(step * cfg.policy_dt)
 
     with torch.inference_mode(), progress("rollout", steps) as advance:
+        measure()
         keep((script[0].vx, script[0].vy, script[0].yaw_rate))
         for segment in script:
             values = (segment.vx, segment.vy, segment.yaw_rate)
@@ -94,111 +113,56 @@ def _rollout(policy_path, script: Sequence[CommandSegment], protocol: VideoProto
                 if bool(done.any()):
                     falls += info["terminated"].long().cpu()
                     set_commands(env, command, done.bool())
+                measure()
                 if step % stride == 0:
                     keep(values)
                 advance(1)
-    return {"qpos": np.stack(qpos), "commands": np.stack(commands), "times": np.array(times), "falls": falls.numpy(),
-            "ground": ground, "fps": 1.0 / (cfg.policy_dt * stride)}
-
-
-def _scene(ground):
-    """The Go2 MJCF with a light and the ground: a plane, or the heightfield of ``ground``."""
-    import mujoco
-
-    from slr_warp.paths import GO2_MJCF
-
-    spec = mujoco.MjSpec.from_file(str(GO2_MJCF))
-    spec.visual.headlight.ambient = [0.5, 0.5, 0.5]
-    spec.visual.headlight.diffuse = [0.7, 0.7, 0.7]
-    spec.visual.global_.offwidth, spec.visual.global_.offheight = 3840, 2160
-    world = spec.worldbody
-    world.add_light(pos=[0.0, 0.0, 6.0], dir=[0.0, 0.0, -1.0], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    checker = spec.add_texture(name="ground_checker", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                               builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=256, height=256,
-                               rgb1=[0.62, 0.66, 0.7], rgb2=[0.5, 0.54, 0.58])
-    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-                     width=256, height=256, rgb1=[0.55, 0.7, 0.9], rgb2=[0.95, 0.97, 1.0])
-    material = spec.add_material(name="ground_material", texrepeat=[1.0, 1.0], reflectance=0.1)
-    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = checker.name
-    if ground is None:
-        world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 0.05], material="ground_material",
-                       contype=0, conaffinity=0)
-        return spec.compile()
-    terrain = ground.terrain
-    heights = np.asarray(terrain.heights, dtype=np.float64)
-    ny, nx = heights.shape
-    low, high = float(heights.min()), float(heights.max())
-    span = max(high - low, 1e-3)
-    half_x, half_y = 0.5 * (nx - 1) * terrain.horizontal_scale, 0.5 * (ny - 1) * terrain.horizontal_scale
-    spec.add_hfield(name="terrain", nrow=ny, ncol=nx, size=[half_x, half_y, span, 0.05],
-                    userdata=((heights - low) / span).ravel().tolist())
-    world.add_geom(type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="terrain", material="ground_material",
-                   pos=[terrain.origin_xy[0] + half_x, terrain.origin_xy[1] + half_y, low], contype=0, conaffinity=0)
-    model = spec.compile()
-    model.hfield_data[:] = ((heights - low) / span).ravel()
-    return model
-
-
-def _renderer(model, height: int, width: int):
-    """``mujoco.Renderer`` on the OpenGL backend that ``MUJOCO_GL`` names (default ``egl``).
-
-    MuJoCo reads ``MUJOCO_GL`` once, when it is first imported; Newton imports it before any
-    video is asked for, so the backend is chosen here for this renderer (MuJoCo's
-    ``gl_context.GLContext``, which the renderer instantiates, is set while it is built).
-    """
-    import os
-
-    import mujoco
-    from mujoco.rendering.classic import gl_context
-
-    backend = os.environ.get("MUJOCO_GL", "egl").strip().lower() or "egl"
-    if backend == "egl":
-        from mujoco.egl import GLContext
-    elif backend == "osmesa":
-        from mujoco.osmesa import GLContext
-    else:
-        from mujoco.glfw import GLContext
-    previous = getattr(gl_context, "GLContext", None)
-    gl_context.GLContext = GLContext
-    try:
-        return mujoco.Renderer(model, height, width)
-    finally:
-        gl_context.GLContext = previous
+    return {"qpos": np.stack(qpos), "commands": np.stack(commands), "measured": np.stack(measured),
+            "times": np.array(times), "falls": falls.numpy(), "ground": ground, "tracks": terrain == "tests",
+            "fps": 1.0 / (cfg.policy_dt * stride)}
 
 
 def render_frames(record: dict[str, Any], protocol: VideoProtocol) -> np.ndarray:
-    """(F, H, R * W, 3) uint8 frames of a rollout record (see :func:`_rollout`)."""
+    """(F, H, R * W, 3) uint8 frames of a rollout record (see :func:`_rollout`): one tile per
+    robot, its camera following it, and a caption on each."""
     import mujoco
-    from PIL import Image, ImageDraw
+    from PIL import Image
 
-    model = _scene(record["ground"])
+    from slr_warp.evaluation import video_scene as scene
+
+    ground = record["ground"]
+    terrain = None if ground is None else ground.terrain
+    model = scene.build_scene(ground, record["qpos"][:, :, :2].reshape(-1, 2), (protocol.width, protocol.height))
     data = mujoco.MjData(model)
     try:
-        renderer = _renderer(model, protocol.height, protocol.width)
+        renderer = scene.make_renderer(model, protocol.height, protocol.width)
     except Exception as exc:  # no GL context could be made
         raise EvaluationError(
             f"no OpenGL backend for offscreen rendering ({type(exc).__name__}: {exc}); set MUJOCO_GL=egl (a GPU's "
             "or Mesa's EGL, package libegl-mesa0) or MUJOCO_GL=osmesa (libosmesa6) before starting") from exc
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-    camera.distance, camera.elevation, camera.azimuth = protocol.distance, protocol.elevation_deg, protocol.azimuth_deg
+    azimuth = protocol.azimuth_deg
+    if azimuth is None:
+        azimuth = TRACKS_AZIMUTH_DEG if record["tracks"] else AZIMUTH_DEG
+    camera.distance, camera.azimuth = protocol.distance, azimuth
+    lookat, elevation = scene.follow_camera(record["qpos"][:, :, :3], record["fps"], protocol.distance,
+                                            protocol.elevation_deg, azimuth, terrain)
     frames = []
     try:
         with progress("rendering", len(record["qpos"])) as advance:
-            for qpos, command, time_s in zip(record["qpos"], record["commands"], record["times"]):
+            for f, (qpos, command, time_s) in enumerate(zip(record["qpos"], record["commands"], record["times"])):
                 tiles = []
-                for q in qpos:
+                for r, q in enumerate(qpos):
                     data.qpos[:] = q
                     mujoco.mj_forward(model, data)
-                    camera.lookat[:] = q[:3]
+                    camera.lookat[:], camera.elevation = lookat[f, r], elevation[f, r]
                     renderer.update_scene(data, camera)
                     tiles.append(renderer.render())
                 frame = Image.fromarray(np.concatenate(tiles, axis=1))
-                draw = ImageDraw.Draw(frame)
-                text = (f"t {time_s:5.1f} s   command vx {command[0]:+.2f} m/s  vy {command[1]:+.2f} m/s  "
-                        f"yaw {command[2]:+.2f} rad/s")
-                draw.rectangle(draw.textbbox((8, 6), text), fill=(0, 0, 0))
-                draw.text((8, 6), text, fill=(255, 255, 255))
+                for r in range(len(qpos)):
+                    lines = scene.caption_lines(time_s, command, record["measured"][f, r])
+                    scene.draw_caption(frame, lines, r * protocol.width, protocol.width)
                 frames.append(np.asarray(frame))
                 advance(1)
     finally:
@@ -208,10 +172,11 @@ def render_frames(record: dict[str, Any], protocol: VideoProtocol) -> np.ndarray
 
 def record_video(policy_path: str | Path, out_path: str | Path, script: Sequence[CommandSegment] = DEFAULT_SCRIPT,
                  protocol: VideoProtocol = VideoProtocol(), terrain: str = "plane", device: str = "cpu",
-                 seed: int = 1) -> dict[str, Any]:
+                 seed: int = 1, tracks=None) -> dict[str, Any]:
     """Roll out ``policy_path`` (checkpoint or exported TorchScript) with ``script`` and write
-    ``out_path`` (.mp4 or .gif). Returns a summary: frames, fps, size, duration, falls, and how
-    far each robot's base moved [m]."""
+    ``out_path`` (.mp4 or .gif); ``tracks`` (``TrackSpec``s) lays the terrain-test tracks of
+    ``terrain="tests"`` (default: the whole suite). Returns a summary: frames, fps, size,
+    duration, falls, and how far each robot's base moved [m]."""
     import imageio.v2 as imageio
 
     out_path = Path(out_path)
@@ -219,7 +184,7 @@ def record_video(policy_path: str | Path, out_path: str | Path, script: Sequence
         raise EvaluationError(f"'{out_path}': the video is written as .mp4 or .gif")
     if not script:
         raise EvaluationError("the command script is empty")
-    record = _rollout(policy_path, script, protocol, terrain, device, seed)
+    record = _rollout(policy_path, script, protocol, terrain, device, seed, tracks)
     frames = render_frames(record, protocol)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     fps = record["fps"]
