@@ -68,9 +68,10 @@ def test_training_stops_at_an_iteration_boundary_and_the_next_call_continues_it(
     b = _model_weights(whole.run_dir.train / "model_4.pt")
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
     # a quick evaluation is RNG-neutral and reproducible: both runs measured the same
-    assert again.quick_evals[4]["lvte"] == pytest.approx(whole.quick_evals[4]["lvte"])
+    assert again.quick_evals[4]["lvte_norm"] == pytest.approx(whole.quick_evals[4]["lvte_norm"])
     q = again.quick_evals[2]
-    assert q["standing_lvte"] > 0 and q["lvte"] > 0
+    assert q["standing_lvte_norm"] > 0 and q["lvte_norm"] > 0
+    assert q["lvte_per_component"] == pytest.approx(q["lvte_norm"] / 2)
 
 
 def test_budgeted_calls_continue_the_campaign_and_a_finished_one_has_nothing_pending(tmp_path, capsys):
@@ -94,11 +95,12 @@ def test_budgeted_calls_continue_the_campaign_and_a_finished_one_has_nothing_pen
     for key, limit in (("1", 1.0), ("2", 2.0)):
         v = summary["velocity"][key]
         assert v["source"] == "final evaluation" and v["iteration"] == 4
-        assert v["lvte"] == velocity["results"][f"[-{limit:g}, {limit:g}]"]["lvte_mean"]
+        assert v["lvte_norm"] == velocity["results"][f"[-{limit:g}, {limit:g}]"]["lvte_norm_mean"]
+        assert v["lvte_per_component"] == pytest.approx(v["lvte_norm"] / 2)
         metrics = velocity["results"][f"[-{limit:g}, {limit:g}]"]
         if metrics["fall_rate"] == 0:  # every env measured the same samples: standing still is the
             c = sample_commands(2, 1, limit, seed=1).double()  # mean command energy, by hand
-            assert v["standing_lvte"] == pytest.approx(float((c[..., :2] ** 2).sum(-1).mean()))
+            assert v["standing_lvte_norm"] == pytest.approx(float((c[..., :2] ** 2).sum(-1).mean()))
             assert v["standing_avte"] == pytest.approx(float((c[..., 2] ** 2).mean()))
     assert [q["iteration"] for q in summary["quick_eval"]] == [2, 4]
     assert set(summary["steps"].values()) == {"done"}
@@ -109,10 +111,13 @@ def test_budgeted_calls_continue_the_campaign_and_a_finished_one_has_nothing_pen
     assert list((results / "train").glob("events.out.tfevents.*"))
     assert not list(results.rglob("*.pt")) and not list(results.rglob("*.onnx"))  # small files only
     assert (run / "exported" / "policy.onnx").is_file()
-    row = next(line for line in (run / "summary.md").read_text().splitlines() if line.startswith("| [-2, 2] |"))
-    lvte, per_component = (float(c) for c in row.split("|")[2:4])  # both conventions, labelled
+    lines = (run / "summary.md").read_text().splitlines()
+    header = next(line for line in lines if line.startswith("| command range |"))
+    assert header.split("|")[2:4] == [" LVTE norm ", " LVTE per component "]  # both conventions, labelled
+    row = next(line for line in lines if line.startswith("| [-2, 2] |"))
+    lvte, per_component = (float(c) for c in row.split("|")[2:4])
     assert per_component == pytest.approx(lvte / 2.0, abs=2e-3)
-    assert lvte == pytest.approx(summary["velocity"]["2"]["lvte"], abs=1e-3)
+    assert lvte == pytest.approx(summary["velocity"]["2"]["lvte_norm"], abs=1e-3)
     # a third call finds nothing to do
     assert main([*args, "--budget-s", "60"]) == 0
     assert "nothing pending" in capsys.readouterr().out
@@ -167,3 +172,17 @@ def test_a_stop_signal_cuts_a_running_benchmark_which_waits_for_the_next_call(tm
     ctx = _context(state, steps.Budget(3600.0))
     assert steps.bench(ctx, "plane", "none")
     assert state.step("bench_plane")["status"] == "done" and (state.run_dir.results / "bench_plane.json").is_file()
+
+
+def test_a_campaign_written_before_lvte_was_labelled_reads_with_the_labels(tmp_path):
+    from slr_warp.campaign.summary import markdown, summarize
+
+    state = CampaignState.open(RunDir(tmp_path / "old"), smoke())
+    state.record_quick_eval(2, {"iteration": 2, "range": 1.0, "lvte": 0.5, "avte": 0.3, "standing_lvte": 0.66,
+                                "standing_avte": 0.33, "fall_rate": 0.0, "seconds": 1.0})
+    again = CampaignState.open(RunDir(tmp_path / "old"), None)
+    assert again.quick_evals[2] == {"iteration": 2, "range": 1.0, "lvte_norm": 0.5, "lvte_per_component": 0.25,
+                                    "avte": 0.3, "standing_lvte_norm": 0.66, "standing_avte": 0.33,
+                                    "fall_rate": 0.0, "seconds": 1.0}
+    report = markdown(summarize(again, "CPU", None))
+    assert "| 2 | 0.500 | 0.250 | 0.660 | 0.300 | 0.330 | 0.000 |" in report

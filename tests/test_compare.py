@@ -29,16 +29,18 @@ def test_compare_two_methods_two_seeds(tmp_path):
         # and an untrained policy cannot track exactly
         runs = entry["velocity"]["results"]["[-1, 1]"]["runs"]
         assert [r["checkpoint"] for r in runs] == entry["checkpoints"]
-        for key in ("lvte", "avte"):
+        for key in ("lvte_norm", "lvte_per_component", "avte"):
             values = [r[key] for r in runs]
             assert entry[f"{key} [-1, 1]_mean"] == pytest.approx(sum(values) / 2)
             assert entry[f"{key} [-1, 1]_std"] == pytest.approx(abs(values[0] - values[1]) / 2)
             assert min(values) > 0
+        assert entry["lvte_per_component [-1, 1]_mean"] == pytest.approx(entry["lvte_norm [-1, 1]_mean"] / 2)
     for algo in ("slr", "ppo"):
         for seed in (1, 2):
             assert (out / f"{algo}_s{seed}" / "model_1.pt").is_file()
     table = (out / "comparison.md").read_text()
     assert "| slr |" in table and "| ppo |" in table
+    assert "| LVTE norm [-1, 1] | LVTE per component [-1, 1] | AVTE [-1, 1] |" in table  # labelled, in order
     assert (out / "curves.png").stat().st_size > 1000
 
 

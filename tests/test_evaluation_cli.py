@@ -67,15 +67,16 @@ def test_velocity(checkpoints, tmp_path, capsys):
     assert set(report["results"]) == {"[-1, 1]", "[-2, 2]"}
     for result in report["results"].values():
         assert result["seed_count"] == 4 and len(result["runs"]) == 4  # 2 checkpoints x 2 seeds
-        for key in ("lvte_mean", "lvte_std", "avte_mean", "avte_std", "lvte_env_mean", "avte_env_std"):
+        for key in ("lvte_norm_mean", "lvte_norm_std", "lvte_per_component_mean", "avte_mean", "avte_std",
+                    "lvte_norm_env_mean", "avte_env_std"):
             assert result[key] is not None and 0.0 <= result[key] < 50.0, key
         assert 0.0 <= result["fall_rate"] <= 1.0
         # 2 envs x 2 windows x 10 measured steps per run at most
         assert all(0 < run["valid_samples"] <= 40 for run in result["runs"])
     # a harder range gives larger errors for a policy that barely moves
-    assert report["results"]["[-2, 2]"]["lvte_mean"] > report["results"]["[-1, 1]"]["lvte_mean"]
+    assert report["results"]["[-2, 2]"]["lvte_norm_mean"] > report["results"]["[-1, 1]"]["lvte_norm_mean"]
     table = (tmp_path / "velocity.md").read_text()
-    assert "| slr | [-1, 1] |" in table and "LVTE" in table and "AVTE" in table
+    assert "| slr | [-1, 1] |" in table and "| LVTE norm | LVTE per component | AVTE |" in table
     assert "| slr | [-2, 2] |" in capsys.readouterr().out
 
 

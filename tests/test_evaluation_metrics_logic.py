@@ -195,7 +195,7 @@ def test_track_velocity_masks_settle_time_and_falls():
     hold, settle = 10, 4
     env = _FakeEnv(3, falls={6: [1]})  # env 1 falls in window 0 at step 6
     result, falls = track_velocity(env, _actor(), commands, hold, settle)
-    assert result.lvte == pytest.approx(0.0) and result.avte == pytest.approx(0.0)
+    assert result.lvte_norm == pytest.approx(0.0) and result.avte == pytest.approx(0.0)
     # valid: steps settle..hold-1 of each window; env 1 loses steps 6..9 of window 0
     assert result.valid_count_per_env.tolist() == [12, 12 - 4, 12]
     assert falls.tolist() == [0, 1, 0]
@@ -210,7 +210,7 @@ def test_track_velocity_error_of_a_constant_bias():
     commands = sample_commands(2, 1, 1.0, seed=1)
     env = _FakeEnv(2, falls={}, bias=(0.1, -0.2, 0.3))
     result, _ = track_velocity(env, _actor(), commands, 5, 0)
-    assert result.lvte == pytest.approx(0.1 ** 2 + 0.2 ** 2) and result.avte == pytest.approx(0.09)
+    assert result.lvte_norm == pytest.approx(0.1 ** 2 + 0.2 ** 2) and result.avte == pytest.approx(0.09)
 
 
 
@@ -227,10 +227,10 @@ def test_standing_still_reference_is_the_command_energy_over_the_same_valid_samp
     c = commands.double().numpy()
     lin = (c[..., 0] ** 2 + c[..., 1] ** 2) * counts
     ang = c[..., 2] ** 2 * counts
-    assert still.lvte == pytest.approx(lin.sum() / counts.sum())
+    assert still.lvte_norm == pytest.approx(lin.sum() / counts.sum())
     assert still.avte == pytest.approx(ang.sum() / counts.sum())
     # the policy tracked exactly, so it beats standing still by the whole reference
-    assert still.lvte > 0.05
+    assert still.lvte_norm > 0.05
 
 # ----------------------------------------------------------------------------- curves
 def test_group_mean_std_interpolates_within_each_run():
@@ -246,6 +246,30 @@ def test_group_mean_std_interpolates_within_each_run():
     assert group_mean_std([a], "missing")[0].size == 0
 
 
+def test_a_single_point_is_drawn_and_no_panel_overlaps_its_neighbour():
+    from slr_warp.evaluation.curves import curves_figure
+
+    steps = np.arange(1, 401)
+    long = RunCurves("released", None, {"episode/reward": (steps, 0.03 * steps),
+                                        "terrain/mean_level": (steps, 2.5 - 0.005 * steps),
+                                        "episode/length": (steps, 2.5 * steps)})
+    long.series["eval/quick_lvte_norm"] = (np.array([250]), np.array([0.545]))
+    tags = ("episode/reward", "terrain/mean_level", "episode/length", "eval/quick_lvte_norm")  # the campaign's
+    figure, summary = curves_figure([long], tags)
+    assert summary["released"]["eval/quick_lvte_norm"]["final_mean"] == pytest.approx(0.545)
+    axes = figure.axes[:4]
+    marked = [line for line in axes[3].get_lines() if line.get_marker() == "o"]
+    assert [(float(x), float(y)) for line in marked for x, y in line.get_xydata()] == [(250.0, 0.545)]
+    lo, hi = axes[3].get_ylim()
+    assert lo < 0.545 < hi and axes[3].get_xlim() == axes[0].get_xlim()  # one iteration axis for all
+    assert "LVTE norm" in axes[3].get_ylabel()
+    figure.draw_without_rendering()  # lays the figure out
+    renderer = figure.canvas.get_renderer()
+    boxes = [ax.get_tightbbox(renderer) for ax in axes]  # with tick labels and axis labels
+    for left, right in zip(boxes, boxes[1:]):
+        assert left.x1 <= right.x0, "a panel's labels run into the next panel"
+
+
 def test_smooth_and_run_argument():
     np.testing.assert_allclose(smooth(np.array([1.0, 3.0, np.nan, 5.0]), 2), [1.0, 2.0, 3.0, 5.0])
     assert parse_run_argument("slr=runs/a") == ("slr", __import__("pathlib").Path("runs/a"))
@@ -258,10 +282,13 @@ def test_velocity_report_gives_both_lvte_conventions():
 
     one = TrackingErrors.from_sums(torch.tensor([0.6, 0.2]), torch.tensor([0.1, 0.1]), torch.tensor([2, 2]))
     two = TrackingErrors.from_sums(torch.tensor([0.2, 0.2]), torch.tensor([0.1, 0.1]), torch.tensor([2, 2]))
-    runs = [{"falls": 0, "valid_samples": 4, "standing_lvte": 0.6, "standing_avte": 0.3}] * 2
+    runs = [{"falls": 0, "valid_samples": 4, "standing_lvte_norm": 0.6, "standing_avte": 0.3}] * 2
     out = _summary([one, two], runs, VelocityProtocol(num_envs=2, commands_per_env=1))
-    # by hand: LVTE per run 0.8 / 4 = 0.2 and 0.4 / 4 = 0.1; per component half of each
-    assert out["lvte_mean"] == pytest.approx(0.15) and out["lvte_component_mean"] == pytest.approx(0.075)
-    assert out["lvte_component_std"] == pytest.approx(0.025)
+    # by hand: LVTE norm per run 0.8 / 4 = 0.2 and 0.4 / 4 = 0.1; per component half of each
+    assert out["lvte_norm_mean"] == pytest.approx(0.15) and out["lvte_per_component_mean"] == pytest.approx(0.075)
+    assert out["lvte_per_component_std"] == pytest.approx(0.025)
     table = velocity_table({"label": "slr", "results": {"[-1, 1]": out}})
-    assert "LVTE per component (= LVTE / 2)" in table and "0.075 ± 0.025" in table
+    header, _, row = table.splitlines()
+    assert header.split(" | ")[2:4] == ["LVTE norm", "LVTE per component"]
+    assert row.split(" | ")[2:4] == ["0.150 ± 0.050", "0.075 ± 0.025"]
+    assert "LVTE norm standing still" in header

@@ -38,22 +38,37 @@ def test_squared_errors_by_hand():
 
 def test_all_valid_by_hand():
     result = tracking_errors(COMMAND, VELOCITY)
-    assert result.lvte == pytest.approx(0.64 / 4)  # (0.05 + 0 + 0.5 + 0.09) / 4 = 0.16
+    assert result.lvte_norm == pytest.approx(0.64 / 4)  # (0.05 + 0 + 0.5 + 0.09) / 4 = 0.16
     assert result.avte == pytest.approx(1.04 / 4)  # (0 + 0.04 + 1.0 + 0) / 4 = 0.26
-    np.testing.assert_allclose(result.lvte_per_env, [0.025, 0.295])
+    np.testing.assert_allclose(result.lvte_norm_per_env, [0.025, 0.295])
     np.testing.assert_allclose(result.avte_per_env, [0.02, 0.5])
     stats = result.env_stats()
-    assert stats["lvte_env_mean"] == pytest.approx(0.16)
-    assert stats["lvte_env_std"] == pytest.approx(0.135)  # |0.295 - 0.025| / 2
+    assert stats["lvte_norm_env_mean"] == pytest.approx(0.16)
+    assert stats["lvte_norm_env_std"] == pytest.approx(0.135)  # |0.295 - 0.025| / 2
     assert stats["avte_env_mean"] == pytest.approx(0.26)
     assert stats["avte_env_std"] == pytest.approx(0.24)  # |0.5 - 0.02| / 2
     assert result.valid_samples == 4 and result.valid_envs == 2
 
 
-def test_lvte_is_the_mean_squared_norm_not_the_component_mean():
+def test_lvte_norm_is_the_mean_squared_norm_and_per_component_the_component_mean():
     command = torch.zeros(1, 1, 3)
     velocity = torch.tensor([[[0.3, 0.4, 0.0]]])
-    assert tracking_errors(command, velocity).lvte == pytest.approx(0.25)  # 0.09 + 0.16, not 0.125
+    result = tracking_errors(command, velocity)
+    assert result.lvte_norm == pytest.approx(0.25)  # 0.09 + 0.16
+    assert result.lvte_per_component == pytest.approx(0.125)  # (0.09 + 0.16) / 2
+    out = result.to_dict()
+    assert out["lvte_norm"] == pytest.approx(0.25) and out["lvte_per_component"] == pytest.approx(0.125)
+
+
+def test_results_written_before_the_labels_are_read_with_them():
+    from slr_warp.evaluation.metrics import rename_legacy_lvte_keys
+
+    old = {"lvte_mean": 0.2, "lvte_std": 0.01, "lvte_component_mean": 0.1, "standing_lvte": 0.6, "avte_mean": 0.3,
+           "runs": [{"lvte": 0.2, "lvte_env_mean": 0.21, "lvte_per_env": [0.2], "seed": 1}], "lvte_norm": 5}
+    assert rename_legacy_lvte_keys(old) == {
+        "lvte_norm_mean": 0.2, "lvte_norm_std": 0.01, "lvte_per_component_mean": 0.1, "standing_lvte_norm": 0.6,
+        "avte_mean": 0.3, "lvte_norm": 5,
+        "runs": [{"lvte_norm": 0.2, "lvte_norm_env_mean": 0.21, "lvte_norm_per_env": [0.2], "seed": 1}]}
 
 
 def test_mask_excludes_samples():
@@ -61,24 +76,24 @@ def test_mask_excludes_samples():
     velocity = VELOCITY.copy()
     velocity[0, 1] = np.nan  # an excluded sample may hold anything
     result = tracking_errors(COMMAND, velocity, valid)
-    assert result.lvte == pytest.approx(0.14 / 3)  # (0.05 + 0 + 0.09) / 3
+    assert result.lvte_norm == pytest.approx(0.14 / 3)  # (0.05 + 0 + 0.09) / 3
     assert result.avte == pytest.approx(0.04 / 3)
-    np.testing.assert_allclose(result.lvte_per_env, [0.025, 0.09])
+    np.testing.assert_allclose(result.lvte_norm_per_env, [0.025, 0.09])
     np.testing.assert_array_equal(result.valid_count_per_env, [2, 1])
-    assert result.env_stats()["lvte_env_mean"] == pytest.approx(0.0575)  # envs weigh the same
+    assert result.env_stats()["lvte_norm_env_mean"] == pytest.approx(0.0575)  # envs weigh the same
 
 
 def test_env_without_valid_samples():
     valid = np.array([[True, False], [True, False]])
     result = tracking_errors(COMMAND, VELOCITY, valid)
-    assert result.lvte == pytest.approx(0.025) and result.valid_envs == 1
-    assert math.isnan(result.lvte_per_env[1])
-    assert result.env_stats()["lvte_env_std"] == 0.0
+    assert result.lvte_norm == pytest.approx(0.025) and result.valid_envs == 1
+    assert math.isnan(result.lvte_norm_per_env[1])
+    assert result.env_stats()["lvte_norm_env_std"] == 0.0
     out = result.to_dict(per_env=True)
-    assert out["lvte_per_env"] == [pytest.approx(0.025), None]
+    assert out["lvte_norm_per_env"] == [pytest.approx(0.025), None]
     json.dumps(out, allow_nan=False)
     empty = tracking_errors(COMMAND, VELOCITY, np.zeros((2, 2), dtype=bool))
-    assert math.isnan(empty.lvte) and empty.to_dict()["lvte"] is None
+    assert math.isnan(empty.lvte_norm) and empty.to_dict()["lvte_norm"] is None
 
 
 def test_settle_mask_and_first_done():
@@ -98,7 +113,7 @@ def test_settle_and_done_masks_in_the_metric():
     done = torch.tensor([[0], [0], [0], [1]])
     valid = settle_mask(4, 1, 1) & before_first_done(done)
     result = tracking_errors(command, velocity, valid)
-    assert result.lvte == pytest.approx((0.01 + 0.09) / 2)
+    assert result.lvte_norm == pytest.approx((0.01 + 0.09) / 2)
     assert result.avte == pytest.approx(0.04 / 2)
 
 
@@ -110,7 +125,7 @@ def test_accumulator_matches_the_trajectory_function():
     for t in range(6):
         accumulator.update(command[t].float(), velocity[t].float(), valid[t])
     expected, got = tracking_errors(command, velocity, valid), accumulator.result()
-    assert got.lvte == pytest.approx(expected.lvte, rel=1e-6)
+    assert got.lvte_norm == pytest.approx(expected.lvte_norm, rel=1e-6)
     assert got.avte == pytest.approx(expected.avte, rel=1e-6)
     np.testing.assert_array_equal(got.valid_count_per_env, expected.valid_count_per_env)
     accumulator.reset()
@@ -118,16 +133,20 @@ def test_accumulator_matches_the_trajectory_function():
 
 
 def test_aggregate_seeds_by_hand():
-    seeds = [{"lvte": 0.01, "avte": 0.1}, {"lvte": 0.02, "avte": 0.3}, {"lvte": 0.03, "avte": 0.2}]
+    seeds = [{"lvte_norm": 0.01, "avte": 0.1}, {"lvte_norm": 0.02, "avte": 0.3}, {"lvte_norm": 0.03, "avte": 0.2}]
     out = aggregate_seeds(seeds)
     assert out["seed_count"] == 3
-    assert out["lvte_mean"] == pytest.approx(0.02)
-    assert out["lvte_std"] == pytest.approx(math.sqrt(0.0002 / 3))  # population std
+    assert out["lvte_norm_mean"] == pytest.approx(0.02)
+    assert out["lvte_norm_std"] == pytest.approx(math.sqrt(0.0002 / 3))  # population std
     assert out["avte_mean"] == pytest.approx(0.2)
     assert out["avte_std"] == pytest.approx(math.sqrt(0.02 / 3))
-    assert out["lvte_per_seed"] == pytest.approx([0.01, 0.02, 0.03])
+    assert out["lvte_norm_per_seed"] == pytest.approx([0.01, 0.02, 0.03])
+    # the other convention, the mean over the two components, is half of each
+    assert out["lvte_per_component_mean"] == pytest.approx(0.01)
+    assert out["lvte_per_component_std"] == pytest.approx(math.sqrt(0.0002 / 3) / 2)
+    assert out["lvte_per_component_per_seed"] == pytest.approx([0.005, 0.01, 0.015])
     sample = aggregate_seeds(seeds, ddof=1)
-    assert sample["lvte_std"] == pytest.approx(0.01) and sample["avte_std"] == pytest.approx(0.1)
+    assert sample["lvte_norm_std"] == pytest.approx(0.01) and sample["avte_std"] == pytest.approx(0.1)
     json.dumps(out, allow_nan=False)
 
 
@@ -135,19 +154,19 @@ def test_aggregate_seeds_takes_tracking_errors():
     one = tracking_errors(COMMAND, VELOCITY)
     two = tracking_errors(COMMAND, VELOCITY, np.array([[True, False], [True, True]]))
     out = aggregate_seeds([one, two])
-    assert out["lvte_mean"] == pytest.approx((0.16 + 0.14 / 3) / 2)
+    assert out["lvte_norm_mean"] == pytest.approx((0.16 + 0.14 / 3) / 2)
     assert out["avte_std"] == pytest.approx(abs(0.26 - 0.04 / 3) / 2)
 
 
 def test_markdown_table():
     results = {
-        ("slr", "[-1, 1]"): {"lvte_mean": 0.011, "lvte_std": 0.002, "avte_mean": 0.077,
-                             "avte_std": 0.01, "seed_count": 3, "lvte_per_seed": [0.01, 0.012]},
-        ("ppo", "[-1, 1]"): {"lvte_mean": 0.021, "lvte_std": None, "avte_mean": 0.137,
+        ("slr", "[-1, 1]"): {"lvte_norm_mean": 0.011, "lvte_norm_std": 0.002, "avte_mean": 0.077,
+                             "avte_std": 0.01, "seed_count": 3, "lvte_norm_per_seed": [0.01, 0.012]},
+        ("ppo", "[-1, 1]"): {"lvte_norm_mean": 0.021, "lvte_norm_std": None, "avte_mean": 0.137,
                              "avte_std": 0.02, "seed_count": 3},
     }
     assert markdown_table(results) == (
-        "| method | range | LVTE | AVTE | seed_count |\n"
+        "| method | range | LVTE norm | AVTE | seed_count |\n"
         "|---|---|---|---|---|\n"
         "| slr | [-1, 1] | 0.011 ± 0.002 | 0.077 ± 0.010 | 3 |\n"
         "| ppo | [-1, 1] | 0.021 | 0.137 ± 0.020 | 3 |\n"
@@ -156,11 +175,12 @@ def test_markdown_table():
 
 def test_markdown_table_of_single_runs():
     results = {"slr|flat": tracking_errors(COMMAND, VELOCITY).to_dict()}
-    table = markdown_table(results, columns=["lvte", "avte", "valid_samples", "missing"], precision=2)
+    table = markdown_table(results, columns=["lvte_norm", "lvte_per_component", "avte", "valid_samples", "missing"],
+                           precision=2)
     assert table == (
-        "| run | LVTE | AVTE | valid_samples | missing |\n"
-        "|---|---|---|---|---|\n"
-        "| slr\\|flat | 0.16 | 0.26 | 4 | - |\n"
+        "| run | LVTE norm | LVTE per component | AVTE | valid_samples | missing |\n"
+        "|---|---|---|---|---|---|\n"
+        "| slr\\|flat | 0.16 | 0.08 | 0.26 | 4 | - |\n"
     )
 
 

@@ -30,17 +30,17 @@ def sky_pixels(tile: np.ndarray) -> np.ndarray:
     return tile[..., 2].astype(np.int16) - tile[..., 0].astype(np.int16) > 8
 
 
-def assert_robot_on_ground(tile: np.ndarray, what: str) -> None:
+def assert_robot_on_ground(tile: np.ndarray, what: str, ground_from: float = 2 / 3) -> None:
     """The robot's pixels are near the tile's middle and make a body, not a few fringes; the
-    lower third of the tile is ground (no sky)."""
+    tile below ``ground_from`` of its height (the lower third) is ground (no sky)."""
     height, width = tile.shape[:2]
     robot = robot_pixels(tile)
     assert robot.sum() > 0.008 * height * width, f"{what}: {robot.sum()} robot pixels"
     ys, xs = np.nonzero(robot)
     assert abs(ys.mean() / height - 0.55) < 0.15 and abs(xs.mean() / width - 0.5) < 0.15, \
         f"{what}: robot centred at ({xs.mean() / width:.2f}, {ys.mean() / height:.2f}) of the tile"
-    lower = sky_pixels(tile[2 * height // 3:])
-    assert lower.mean() < 0.002, f"{what}: {lower.mean():.1%} of the lower third is sky"
+    lower = sky_pixels(tile[int(ground_from * height):])
+    assert lower.mean() < 0.002, f"{what}: {lower.mean():.1%} of the tile below {ground_from:.2f} is sky"
 
 
 def test_video_of_two_robots_side_by_side(checkpoint, tmp_path, capsys):
@@ -67,7 +67,8 @@ def test_video_of_terrain_test_tracks_one_robot_each(checkpoint, tmp_path, capsy
 
     out = tmp_path / "tracks.gif"
     code = eval_main(["video", str(checkpoint), "--out", str(out), "--track", "stairs_up", "--track",
-                      "step:height=0.1", "--width", "160", "--height", "120", "--fps", "10", "--command", "0.5,0,0:0.1"])
+                      "step:height=0.1", "--width", "160", "--height", "120", "--fps", "10",
+                      "--command", "0.5,0,0:0.1"])
     printed = capsys.readouterr()
     assert code == 0, printed.err
     assert "wrote 2 frames at 10 fps (320 x 120 px)" in printed.out
@@ -168,6 +169,20 @@ def test_the_camera_rises_over_a_terrain_that_would_hide_the_robot():
     ys, xs = np.nonzero(robot_px)
     assert robot_px.sum() > 0.008 * robot_px.size
     assert abs(xs.mean() / 160 - 0.5) < 0.15 and abs(ys.mean() / 120 - 0.5) < 0.2
+
+
+def test_the_ground_goes_on_where_the_test_tracks_end():
+    from slr_warp.envs.terrain import HeightfieldTerrain
+    from slr_warp.evaluation.terrain_suite import TrackSpec, build_test_terrain
+    from slr_warp.evaluation.video import VideoProtocol, render_frames
+
+    # the last of three tracks, seen from behind: its outer border, 1 m to the robot's left, is
+    # where the heightfield ends; a plane under it carries the ground on to the horizon
+    test = build_test_terrain([TrackSpec("stairs_up"), TrackSpec("stairs_down"), TrackSpec("step", height=0.2)])
+    record = standing_record([[(2.3, test.tracks[2].y_center, 0.0)]], HeightfieldTerrain(test.terrain))
+    record["tracks"] = True
+    tile = render_frames(record, VideoProtocol(width=160, height=120))[0]
+    assert_robot_on_ground(tile, "end of the tracks", ground_from=0.4)
 
 
 def test_the_caption_gives_the_command_and_the_measured_velocity():

@@ -65,9 +65,17 @@ class CampaignState:
     """
 
     def __init__(self, run_dir: RunDir, data: dict[str, Any]):
+        from slr_warp.evaluation.metrics import rename_legacy_lvte_keys
+
         self.run_dir = run_dir
         self.data = data
         self.plan = plan_from_dict(data["plan"])
+        for key, record in data.get("quick_eval", {}).items():  # a state written before LVTE was labelled
+            record = rename_legacy_lvte_keys(record)
+            if "lvte_norm" in record and "lvte_per_component" not in record:
+                norm = record["lvte_norm"]
+                record["lvte_per_component"] = None if norm is None else norm / 2.0
+            data["quick_eval"][key] = record
 
     @classmethod
     def open(cls, run_dir: RunDir, plan: Plan | None, extend_to: int | None = None) -> CampaignState:

@@ -25,7 +25,8 @@ from slr_warp.cli.signals import StopSignal
 
 __all__ = ["Budget", "StepContext", "bench", "complete", "final_steps", "quick_eval", "train"]
 
-QUICK_TAGS = ("lvte", "avte", "standing_lvte", "standing_avte")
+QUICK_TAGS = ("lvte_norm", "lvte_per_component", "avte", "standing_lvte_norm", "standing_avte")
+"""The quick evaluation's numbers logged to TensorBoard, as ``eval/quick_<key>``."""
 
 
 @dataclass
@@ -154,8 +155,10 @@ def quick_eval(ctx: StepContext, iteration: int, checkpoint: Path, writer=None) 
         report = evaluate_velocity([checkpoint], protocol, ctx.device)
     seconds = time.monotonic() - start
     metrics = report["results"][range_label(plan.quick_eval_range)]
-    result = to_jsonable({"iteration": iteration, "range": plan.quick_eval_range, "lvte": metrics["lvte_mean"],
-                          "avte": metrics["avte_mean"], "standing_lvte": metrics["standing_lvte"],
+    result = to_jsonable({"iteration": iteration, "range": plan.quick_eval_range,
+                          "lvte_norm": metrics["lvte_norm_mean"],
+                          "lvte_per_component": metrics["lvte_per_component_mean"], "avte": metrics["avte_mean"],
+                          "standing_lvte_norm": metrics["standing_lvte_norm"],
                           "standing_avte": metrics["standing_avte"], "fall_rate": metrics["fall_rate"],
                           "seconds": round(seconds, 2)})  # NaN (no valid sample) as None
     folder = ctx.state.run_dir.results / "quick_eval"
@@ -168,8 +171,8 @@ def quick_eval(ctx: StepContext, iteration: int, checkpoint: Path, writer=None) 
         writer.flush()
     ctx.state.record_duration("quick_eval", seconds)
     ctx.state.record_quick_eval(iteration, result)
-    ctx.say(f"quick eval at iteration {iteration}: LVTE {_num(result['lvte'])} (standing still "
-            f"{_num(result['standing_lvte'])}), AVTE {_num(result['avte'])} (standing still "
+    ctx.say(f"quick eval at iteration {iteration}: LVTE norm {_num(result['lvte_norm'])} (standing still "
+            f"{_num(result['standing_lvte_norm'])}), AVTE {_num(result['avte'])} (standing still "
             f"{_num(result['standing_avte'])}) on [-{plan.quick_eval_range:g}, {plan.quick_eval_range:g}], "
             f"{seconds:.0f} s")
     return result
@@ -291,7 +294,7 @@ def train(ctx: StepContext) -> str:
 # ---------------------------------------------------------------------- final evaluations
 def _velocity(ctx: StepContext, checkpoint: Path) -> dict[str, Any]:
     from slr_warp.evaluation.reporting import write_report
-    from slr_warp.evaluation.velocity import VelocityProtocol, evaluate_velocity, velocity_table
+    from slr_warp.evaluation.velocity import TABLE_TITLE, VelocityProtocol, evaluate_velocity, velocity_table
 
     p = ctx.plan
     protocol = VelocityProtocol(num_envs=p.final_eval_envs, ranges=p.final_eval_ranges, seeds=p.final_eval_seeds,
@@ -299,8 +302,7 @@ def _velocity(ctx: StepContext, checkpoint: Path) -> dict[str, Any]:
                                 settle_s=p.final_eval_settle_s)
     report = evaluate_velocity([checkpoint], protocol, ctx.device)
     table = velocity_table(report)
-    write_report(ctx.state.run_dir.results, "velocity", report, table,
-                 "Velocity tracking (LVTE m^2/s^2, AVTE rad^2/s^2)")
+    write_report(ctx.state.run_dir.results, "velocity", report, table, TABLE_TITLE)
     ctx.console.print(table, highlight=False)
     return {"json": "results/velocity.json"}
 
@@ -335,7 +337,7 @@ def _latent(ctx: StepContext, checkpoint: Path) -> dict[str, Any]:
 def _curves(ctx: StepContext, checkpoint: Path) -> dict[str, Any]:
     from slr_warp.evaluation.curves import plot_curves, read_run
 
-    tags = ("episode/reward", "terrain/mean_level", "episode/length", "eval/quick_lvte")
+    tags = ("episode/reward", "terrain/mean_level", "episode/length", "eval/quick_lvte_norm")
     run = read_run(ctx.state.run_dir.train, tags, label=ctx.plan.name)
     tags = tuple(t for t in tags if t in run.series)
     out = ctx.state.run_dir.results / "training_curves.png"

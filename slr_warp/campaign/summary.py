@@ -20,6 +20,9 @@ __all__ = ["commit_of_checkout", "summarize", "write_summary"]
 TAGS = ("perf/env_steps_per_s", "terrain/mean_level", "episode/length", "episode/reward",
         "episode/end_time_out", "train/diverged_worlds")
 RECENT = 10  # iterations averaged for the "so far" figures
+VELOCITY_KEYS = ("lvte_norm", "lvte_per_component", "avte", "standing_lvte_norm", "standing_avte", "fall_rate")
+"""A command range's numbers in the summary (LVTE both ways, labelled: see slr_warp.evaluation.metrics)."""
+LVTE_NOTE = "LVTE norm is the mean of ||e_xy||^2 [m^2/s^2]; LVTE per component, the mean over x and y, is half of it."
 
 
 def commit_of_checkout() -> str | None:
@@ -57,6 +60,8 @@ def _recent(series, tag: str) -> float | None:
 
 def summarize(state: CampaignState, card: str, commit: str | None) -> dict[str, Any]:
     """The summary as a JSON-ready dict (see the module docstring of :mod:`slr_warp.campaign`)."""
+    from slr_warp.evaluation.metrics import rename_legacy_lvte_keys
+
     plan, run_dir = state.plan, state.run_dir
     series = _scalars(run_dir.train)
     held = checkpoints(run_dir.train)
@@ -67,24 +72,22 @@ def summarize(state: CampaignState, card: str, commit: str | None) -> dict[str, 
     quick = {it: q for it, q in state.quick_evals.items() if "error" not in q}
     if quick:
         last = quick[max(quick)]
-        velocity[f"{plan.quick_eval_range:g}"] = {k: last[k] for k in
-                                                  ("lvte", "avte", "standing_lvte", "standing_avte", "fall_rate")}
+        velocity[f"{plan.quick_eval_range:g}"] = {k: last[k] for k in VELOCITY_KEYS}
         velocity[f"{plan.quick_eval_range:g}"].update(iteration=last["iteration"], source="quick evaluation")
     final = state.step("velocity")
     if final and final["status"] == "done" and (run_dir.results / "velocity.json").is_file():
-        report = json.loads((run_dir.results / "velocity.json").read_text())
+        report = rename_legacy_lvte_keys(json.loads((run_dir.results / "velocity.json").read_text()))
         for limit in plan.final_eval_ranges:
             metrics = report["results"].get(f"[-{limit:g}, {limit:g}]")
             if metrics:
                 velocity[f"{limit:g}"] = {
-                    "lvte": metrics["lvte_mean"], "avte": metrics["avte_mean"],
-                    "standing_lvte": metrics.get("standing_lvte"), "standing_avte": metrics.get("standing_avte"),
-                    "fall_rate": metrics.get("fall_rate"), "iteration": final["iteration"],
-                    "source": "final evaluation",
+                    "lvte_norm": metrics["lvte_norm_mean"], "lvte_per_component": metrics["lvte_norm_mean"] / 2.0,
+                    "avte": metrics["avte_mean"], "standing_lvte_norm": metrics.get("standing_lvte_norm"),
+                    "standing_avte": metrics.get("standing_avte"), "fall_rate": metrics.get("fall_rate"),
+                    "iteration": final["iteration"], "source": "final evaluation",
                 }
     for limit in (*plan.final_eval_ranges, plan.quick_eval_range):
-        velocity.setdefault(f"{limit:g}", {"lvte": None, "avte": None, "standing_lvte": None,
-                                            "standing_avte": None, "iteration": None, "source": None})
+        velocity.setdefault(f"{limit:g}", {**dict.fromkeys(VELOCITY_KEYS), "iteration": None, "source": None})
     calls = state.data["calls"]
     length = _recent(series, "episode/length")
     return {
@@ -140,21 +143,23 @@ def markdown(summary: dict[str, Any]) -> str:
         f"{_cell(s['time_out_share'], 2)} of the episodes that ended",
         f"- training command: `{s['train_command']}`",
         "", "## Velocity tracking on flat ground", "",
-        "LVTE is the mean of ||e_xy||^2; per component it is half of that.", "",
-        "| command range | LVTE | LVTE per component | standing still | AVTE | standing still | iteration | from |",
+        LVTE_NOTE, "",
+        "| command range | LVTE norm | LVTE per component | LVTE norm standing still | AVTE | AVTE standing still | "
+        "iteration | from |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for key, v in s["velocity"].items():
-        half = None if v["lvte"] is None else v["lvte"] / 2.0
-        lines.append(f"| [-{key}, {key}] | {_cell(v['lvte'])} | {_cell(half)} | {_cell(v['standing_lvte'])} | "
-                     f"{_cell(v['avte'])} | {_cell(v['standing_avte'])} | {_cell(v['iteration'])} | "
-                     f"{v['source'] or '-'} |")
+        lines.append(f"| [-{key}, {key}] | {_cell(v['lvte_norm'])} | {_cell(v['lvte_per_component'])} | "
+                     f"{_cell(v['standing_lvte_norm'])} | {_cell(v['avte'])} | {_cell(v['standing_avte'])} | "
+                     f"{_cell(v['iteration'])} | {v['source'] or '-'} |")
     if s["quick_eval"]:
-        lines += ["", "## Quick evaluations", "", "| iteration | LVTE | standing still | AVTE | standing still | "
-                  "falls per command |", "|---|---|---|---|---|---|"]
+        lines += ["", "## Quick evaluations", "", "| iteration | LVTE norm | LVTE per component | "
+                  "LVTE norm standing still | AVTE | AVTE standing still | falls per command |",
+                  "|---|---|---|---|---|---|---|"]
         for q in s["quick_eval"]:
-            lines.append(f"| {q['iteration']} | {_cell(q['lvte'])} | {_cell(q['standing_lvte'])} | "
-                         f"{_cell(q['avte'])} | {_cell(q['standing_avte'])} | {_cell(q['fall_rate'])} |")
+            lines.append(f"| {q['iteration']} | {_cell(q['lvte_norm'])} | {_cell(q['lvte_per_component'])} | "
+                         f"{_cell(q['standing_lvte_norm'])} | {_cell(q['avte'])} | {_cell(q['standing_avte'])} | "
+                         f"{_cell(q['fall_rate'])} |")
     lines += ["", "## Steps", "", *(f"- {name}: {status}" for name, status in s["steps"].items())]
     return "\n".join(lines) + "\n"
 

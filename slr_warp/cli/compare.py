@@ -5,8 +5,8 @@
 Every (method, seed) trains in the same env, rewards, terrain and PPO for the same number of
 iterations into ``OUT/<method>_s<seed>/``; then each method's final checkpoints are evaluated for
 velocity tracking (LVTE/AVTE on flat ground, ``slr-eval velocity``'s protocol) and one table
-(final mean reward, terrain level, LVTE/AVTE, as mean +- std over seeds) is written as Markdown and
-JSON, with the training-curve plot.
+(final mean reward, terrain level, LVTE norm, LVTE per component and AVTE per command range, as
+mean +- std over seeds) is written as Markdown and JSON, with the training-curve plot.
 """
 
 from __future__ import annotations
@@ -117,7 +117,7 @@ def compare(args, stop=None) -> dict[str, Any]:
         entry["reward_mean"], entry["reward_std"] = mean_std(rewards)
         entry["terrain_level_mean"], entry["terrain_level_std"] = mean_std(levels)
         for name, metrics in velocity["results"].items():
-            for key in ("lvte", "avte"):
+            for key in ("lvte_norm", "lvte_per_component", "avte"):
                 entry[f"{key} {name}_mean"] = metrics[f"{key}_mean"]
                 entry[f"{key} {name}_std"] = metrics[f"{key}_std"]
         entry["velocity"] = velocity

@@ -131,14 +131,13 @@ def _print_report(paths: dict[str, Path], table: str | None = None) -> None:
 
 def _velocity(args: argparse.Namespace) -> None:
     from slr_warp.evaluation.reporting import write_report
-    from slr_warp.evaluation.velocity import VelocityProtocol, evaluate_velocity, velocity_table
+    from slr_warp.evaluation.velocity import TABLE_TITLE, VelocityProtocol, evaluate_velocity, velocity_table
 
     protocol = VelocityProtocol(num_envs=args.num_envs, ranges=tuple(args.ranges), seeds=tuple(args.seeds),
                                 commands_per_env=args.commands_per_env, hold_s=args.hold, settle_s=args.settle)
     report = evaluate_velocity(args.checkpoint, protocol, args.device, args.label)
     table = velocity_table(report)
-    _print_report(write_report(_out_dir(args, args.checkpoint[0]), args.name, report, table,
-                               "Velocity tracking (LVTE m^2/s^2, AVTE rad^2/s^2)"), table)
+    _print_report(write_report(_out_dir(args, args.checkpoint[0]), args.name, report, table, TABLE_TITLE), table)
 
 
 def _terrain(args: argparse.Namespace) -> None:

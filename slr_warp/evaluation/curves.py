@@ -19,10 +19,20 @@ import numpy as np
 
 from slr_warp.evaluation.plotting import new_figure, save_figure
 
-__all__ = ["DEFAULT_TAGS", "RunCurves", "group_mean_std", "parse_run_argument", "plot_curves", "read_run", "smooth"]
+__all__ = ["AXIS_LABELS", "DEFAULT_TAGS", "RunCurves", "curves_figure", "group_mean_std", "parse_run_argument",
+           "plot_curves", "read_run", "smooth"]
 
 DEFAULT_TAGS = ("episode/reward", "terrain/mean_level")
 """Scalars plotted by default: mean episode reward and mean terrain level."""
+AXIS_LABELS = {"episode/reward": "mean episode reward", "terrain/mean_level": "mean terrain level",
+               "episode/length": "mean episode length [policy steps]",
+               "eval/quick_lvte_norm": "LVTE norm, mean ||e_xy||^2 [m^2/s^2]",
+               "eval/quick_lvte_per_component": "LVTE per component [m^2/s^2]",
+               "eval/quick_avte": "AVTE [rad^2/s^2]"}
+"""The y axis's label of a known scalar (others: the tag)."""
+FEW_POINTS = 30
+"""A series of at most this many points is drawn as markers with error bars (a band needs two
+points to show at all)."""
 
 
 @dataclass
@@ -122,13 +132,23 @@ def group_mean_std(runs: Sequence[RunCurves], tag: str,
 
 def plot_curves(runs: Sequence[RunCurves], path: str | Path, tags: Sequence[str] = DEFAULT_TAGS,
                 window: int = 1, size_px: tuple[int, int] = (1400, 500)) -> dict[str, Any]:
-    """One panel per tag, one line (mean) and band (± std) per label; returns a JSON-ready
-    summary: per label and tag, the run count and the final mean/std."""
+    """Write :func:`curves_figure` as a PNG at ``path``; returns its summary."""
+    figure, summary = curves_figure(runs, tags, window, size_px)
+    save_figure(figure, path)
+    return summary
+
+
+def curves_figure(runs: Sequence[RunCurves], tags: Sequence[str] = DEFAULT_TAGS, window: int = 1,
+                  size_px: tuple[int, int] = (1400, 500)):
+    """(figure, summary): one panel per tag (a shared iteration axis), one line (mean) and band
+    (± std) per label, markers with error bars for series of FEW_POINTS or fewer; the summary is
+    JSON-ready: per label and tag, the run count and the final mean/std."""
     groups: dict[str, list[RunCurves]] = {}
     for run in runs:
         groups.setdefault(run.label, []).append(run)
     figure = new_figure(*size_px)
-    axes = figure.subplots(1, len(tags), squeeze=False)[0]
+    figure.set_layout_engine("constrained")  # room for every panel's tick and axis labels
+    axes = figure.subplots(1, len(tags), squeeze=False, sharex=True)[0]
     summary: dict[str, Any] = {}
     for ax, tag in zip(axes, tags):
         drawn = False
@@ -140,13 +160,17 @@ def plot_curves(runs: Sequence[RunCurves], path: str | Path, tags: Sequence[str]
                 continue
             colour = f"C{k % 10}"
             runs_with_tag = sum(tag in m.series for m in members)
-            ax.plot(steps, mean, color=colour, label=f"{label} (n={runs_with_tag})")
-            ax.fill_between(steps, mean - std, mean + std, color=colour, alpha=0.25, linewidth=0)
+            name = f"{label} (n={runs_with_tag})"
+            if steps.size <= FEW_POINTS:
+                ax.errorbar(steps, mean, yerr=std, color=colour, marker="o", markersize=5, capsize=3, label=name)
+            else:
+                ax.plot(steps, mean, color=colour, label=name)
+                ax.fill_between(steps, mean - std, mean + std, color=colour, alpha=0.25, linewidth=0)
             entry[tag] = {"run_count": runs_with_tag, "last_iteration": int(steps[-1]),
                           "final_mean": float(mean[-1]), "final_std": float(std[-1])}
             drawn = True
         ax.set_xlabel("iteration")
-        ax.set_ylabel(tag)
+        ax.set_ylabel(AXIS_LABELS.get(tag, tag))
         ax.set_title(tag)
         ax.grid(alpha=0.3)
         if drawn:
@@ -154,5 +178,4 @@ def plot_curves(runs: Sequence[RunCurves], path: str | Path, tags: Sequence[str]
         else:
             ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", va="center")
     figure.suptitle("training curves: mean ± std over runs")
-    save_figure(figure, path)
-    return summary
+    return figure, summary

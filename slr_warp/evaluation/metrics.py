@@ -5,12 +5,14 @@ Inputs are commands and measured base velocities, both unscaled and in the base 
 validity mask (T, N) that is False where a sample must not count (during the settle time, and
 from a fall or reset on). Over the valid samples (t, n)::
 
-    LVTE = mean ||v_cmd_xy - v_xy||^2      [m^2/s^2]
-    AVTE = mean (w_cmd_z - w_z)^2          [rad^2/s^2]
+    LVTE norm          = mean ||v_cmd_xy - v_xy||^2          [m^2/s^2]
+    LVTE per component = mean over x, y of (v_cmd - v)^2     = LVTE norm / 2
+    AVTE               = mean (w_cmd_z - w_z)^2              [rad^2/s^2]
 
-The paper calls both "MSE between commanded and measured velocity". For the planar part we take
-the mean of the *squared norm* of the 2-vector error (the two components' squared errors summed),
-not the mean over components, which would be half as large. The headline values pool all valid
+The paper calls both "MSE between commanded and measured velocity" and does not say whether the
+planar MSE sums or averages the two components, so both are given, always labelled: "LVTE norm"
+(keys ``lvte_norm...``), the mean of the *squared norm* of the 2-vector error, and "LVTE per
+component" (keys ``lvte_per_component...``), half of it. The headline values pool all valid
 samples (each weighs the same); per-env values average each env's own valid samples, and their
 mean and std over envs (envs without a valid sample are left out) show the spread between envs.
 Standard deviations are population ones (``ddof=0``) unless asked otherwise.
@@ -22,6 +24,7 @@ float64; results are floats and numpy arrays, and ``to_dict`` gives JSON-ready d
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -32,7 +35,7 @@ from torch import Tensor
 
 __all__ = [
     "TrackingErrorAccumulator", "TrackingErrors", "aggregate_seeds", "before_first_done",
-    "markdown_table", "settle_mask", "squared_errors", "to_jsonable", "tracking_errors",
+    "markdown_table", "rename_legacy_lvte_keys", "settle_mask", "squared_errors", "to_jsonable", "tracking_errors",
 ]
 
 ArrayLike = Tensor | np.ndarray
@@ -84,14 +87,14 @@ class TrackingErrors:
     """LVTE/AVTE of one evaluation run (one seed, one command range).
 
     Attributes:
-        lvte, avte: means over all valid samples [m^2/s^2], [rad^2/s^2]; NaN without any.
-        lvte_per_env, avte_per_env: (N,) each env's mean over its valid samples; NaN where none.
+        lvte_norm, avte: means over all valid samples [m^2/s^2], [rad^2/s^2]; NaN without any.
+        lvte_norm_per_env, avte_per_env: (N,) each env's mean over its valid samples; NaN where none.
         valid_count_per_env: (N,) number of valid samples per env.
     """
 
-    lvte: float
+    lvte_norm: float
     avte: float
-    lvte_per_env: np.ndarray
+    lvte_norm_per_env: np.ndarray
     avte_per_env: np.ndarray
     valid_count_per_env: np.ndarray
 
@@ -106,12 +109,17 @@ class TrackingErrors:
             lin_env = np.where(n > 0, lin / n, np.nan)
             ang_env = np.where(n > 0, ang / n, np.nan)
         return cls(
-            lvte=float(lin.sum() / total) if total else math.nan,
+            lvte_norm=float(lin.sum() / total) if total else math.nan,
             avte=float(ang.sum() / total) if total else math.nan,
-            lvte_per_env=lin_env,
+            lvte_norm_per_env=lin_env,
             avte_per_env=ang_env,
             valid_count_per_env=n,
         )
+
+    @property
+    def lvte_per_component(self) -> float:
+        """The mean over the two planar components: half the LVTE norm [m^2/s^2]."""
+        return self.lvte_norm / 2.0
 
     @property
     def valid_samples(self) -> int:
@@ -126,17 +134,18 @@ class TrackingErrors:
     def env_stats(self, ddof: int = 0) -> dict[str, float]:
         """Mean and std over envs (with a valid sample) of the per-env values."""
         out = {}
-        for key, values in (("lvte", self.lvte_per_env), ("avte", self.avte_per_env)):
+        for key, values in (("lvte_norm", self.lvte_norm_per_env), ("avte", self.avte_per_env)):
             mean, std = _mean_std(values[~np.isnan(values)], ddof)
             out[f"{key}_env_mean"], out[f"{key}_env_std"] = mean, std
         return out
 
     def to_dict(self, per_env: bool = False, ddof: int = 0) -> dict[str, Any]:
         """JSON-ready summary; ``per_env`` adds the (N,) arrays as lists (NaN as None)."""
-        out: dict[str, Any] = {"lvte": self.lvte, "avte": self.avte, **self.env_stats(ddof)}
+        out: dict[str, Any] = {"lvte_norm": self.lvte_norm, "lvte_per_component": self.lvte_per_component,
+                               "avte": self.avte, **self.env_stats(ddof)}
         out["valid_samples"], out["valid_envs"] = self.valid_samples, self.valid_envs
         if per_env:
-            out["lvte_per_env"] = self.lvte_per_env
+            out["lvte_norm_per_env"] = self.lvte_norm_per_env
             out["avte_per_env"] = self.avte_per_env
             out["valid_count_per_env"] = self.valid_count_per_env
         return to_jsonable(out)
@@ -200,16 +209,21 @@ def aggregate_seeds(
 ) -> dict[str, Any]:
     """Mean and std over seeds of the per-seed headline LVTE/AVTE (JSON-ready).
 
-    Returns ``{"lvte_mean", "lvte_std", "avte_mean", "avte_std", "seed_count", "lvte_per_seed",
-    "avte_per_seed"}``. Seeds with a NaN value are kept (the mean is then NaN, on purpose).
+    Returns ``{"lvte_norm_mean", "lvte_norm_std", "lvte_per_component_mean",
+    "lvte_per_component_std", "avte_mean", "avte_std", "seed_count", "lvte_norm_per_seed",
+    "lvte_per_component_per_seed", "avte_per_seed"}`` (per component: half the norm's). Seeds
+    with a NaN value are kept (the mean is then NaN, on purpose).
     """
     if not per_seed:
         raise ValueError("aggregate_seeds needs at least one seed")
     out: dict[str, Any] = {}
-    for key in ("lvte", "avte"):
+    for key in ("lvte_norm", "avte"):
         values = np.array([_metric(result, key) for result in per_seed], dtype=np.float64)
         out[f"{key}_mean"], out[f"{key}_std"] = _mean_std(values, ddof)
         out[f"{key}_per_seed"] = values
+        if key == "lvte_norm":
+            for stat in ("mean", "std", "per_seed"):
+                out[f"lvte_per_component_{stat}"] = out[f"lvte_norm_{stat}"] / 2.0
     out["seed_count"] = len(per_seed)
     return to_jsonable(out)
 
@@ -239,7 +253,7 @@ def markdown_table(
     if len(labels) != width:
         raise ValueError(f"{len(labels)} label names for row labels of {width} parts")
     columns = list(columns) if columns is not None else _scalar_columns([m for _, m in rows])
-    header = [*labels, *(_HEADERS.get(c, c) for c in columns)]
+    header = [*labels, *(_header(c) for c in columns)]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
     for label, metrics in rows:
         cells = [_escape(str(part)) for part in label]
@@ -265,8 +279,35 @@ def to_jsonable(value: Any) -> Any:
     return value
 
 
+_LEGACY_LVTE = re.compile(r"^(standing_)?lvte(_component)?(_mean|_std|_per_seed|_per_env|_env_mean|_env_std)?$")
+
+
+def rename_legacy_lvte_keys(data: Any) -> Any:
+    """``data`` (JSON-like) with the keys of results written before LVTE was labelled renamed:
+    ``lvte...`` (the norm) to ``lvte_norm...``, ``lvte_component...`` to ``lvte_per_component...``,
+    ``standing_lvte`` to ``standing_lvte_norm``; everything else as it was."""
+    if isinstance(data, Mapping):
+        out = {}
+        for key, value in data.items():
+            match = _LEGACY_LVTE.match(key) if isinstance(key, str) else None
+            if match:
+                standing, component, stat = match.groups()
+                key = f"{standing or ''}lvte_{'per_component' if component else 'norm'}{stat or ''}"
+            out[key] = rename_legacy_lvte_keys(value)
+        return out
+    if isinstance(data, list):
+        return [rename_legacy_lvte_keys(v) for v in data]
+    return data
+
+
 # ----------------------------------------------------------------------------- helpers
-_HEADERS = {"lvte": "LVTE", "avte": "AVTE"}
+_HEADERS = {"lvte_norm": "LVTE norm", "lvte_per_component": "LVTE per component", "avte": "AVTE"}
+
+
+def _header(column: str) -> str:
+    """``lvte_norm [-1, 1]`` -> ``LVTE norm [-1, 1]``: the metric's name, then any qualifier."""
+    stem, space, rest = column.partition(" ")
+    return _HEADERS.get(stem, stem) + space + rest
 
 
 def _mask(valid: ArrayLike | None, like: Tensor) -> Tensor:

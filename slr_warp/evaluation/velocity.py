@@ -27,7 +27,12 @@ from slr_warp.evaluation.progress import progress
 from slr_warp.evaluation.reporting import range_label, rename_columns
 from slr_warp.evaluation.rollout import duration_steps, evaluation_config, scripted_commands_config, set_commands
 
-__all__ = ["VelocityProtocol", "evaluate_velocity", "sample_commands", "track_velocity", "velocity_table"]
+__all__ = ["TABLE_TITLE", "VelocityProtocol", "evaluate_velocity", "sample_commands", "track_velocity",
+           "velocity_table"]
+
+TABLE_TITLE = ("Velocity tracking (LVTE norm = mean ||e_xy||^2, LVTE per component = half of it, m^2/s^2; "
+               "AVTE rad^2/s^2)")
+"""The heading of ``velocity.md``."""
 
 
 @dataclass(frozen=True)
@@ -113,10 +118,11 @@ def evaluate_velocity(paths: Sequence[str | Path], protocol: VelocityProtocol, d
     """Evaluate checkpoints (or exported TorchScript policies) with ``protocol``.
 
     Every (checkpoint, seed) pair is one run; per range the result holds ``aggregate_seeds`` over
-    the runs (mean and std of the headline LVTE/AVTE), the mean and std over all envs of all runs
-    of the per-env values (``lvte_env_mean`` ...), the fall rate (falls per env and command), the
-    errors of standing still on the same samples (``standing_lvte``, ``standing_avte``, means over
-    the runs) and each run's numbers under ``runs``.
+    the runs (mean and std of the headline LVTE norm, LVTE per component and AVTE), the mean and
+    std over all envs of all runs of the per-env values (``lvte_norm_env_mean`` ...), the fall
+    rate (falls per env and command), the errors of standing still on the same samples
+    (``standing_lvte_norm``, ``standing_avte``, means over the runs) and each run's numbers under
+    ``runs``.
     """
     from slr_warp.envs.go2_env import Go2Env
 
@@ -143,7 +149,7 @@ def evaluate_velocity(paths: Sequence[str | Path], protocol: VelocityProtocol, d
                 errors[limit].append(result)
                 runs[limit].append({
                     "checkpoint": str(path), "seed": seed, **result.to_dict(),
-                    "falls": int(falls.sum()), "standing_lvte": still.lvte, "standing_avte": still.avte,
+                    "falls": int(falls.sum()), "standing_lvte_norm": still.lvte_norm, "standing_avte": still.avte,
                 })
     results = {}
     for limit in protocol.ranges:
@@ -162,19 +168,14 @@ def evaluate_velocity(paths: Sequence[str | Path], protocol: VelocityProtocol, d
 
 def _summary(errors: list[TrackingErrors], runs: list[dict[str, Any]], protocol: VelocityProtocol) -> dict[str, Any]:
     out = aggregate_seeds(errors)
-    # the paper's "MSE" does not say over what: LVTE is the mean squared norm of the planar error,
-    # the mean over its two components is exactly half of it
-    for stat in ("mean", "std"):
-        value = out[f"lvte_{stat}"]
-        out[f"lvte_component_{stat}"] = None if value is None else value / 2  # None: no valid sample
-    for key in ("lvte", "avte"):
+    for key in ("lvte_norm", "avte"):
         per_env = np.concatenate([getattr(e, f"{key}_per_env") for e in errors])
         per_env = per_env[~np.isnan(per_env)]
         out[f"{key}_env_mean"] = float(per_env.mean()) if per_env.size else None
         out[f"{key}_env_std"] = float(per_env.std()) if per_env.size else None
     windows = len(runs) * protocol.num_envs * protocol.commands_per_env
     out["fall_rate"] = sum(r["falls"] for r in runs) / windows
-    for key in ("standing_lvte", "standing_avte"):
+    for key in ("standing_lvte_norm", "standing_avte"):
         values = [r[key] for r in runs]
         out[key] = float(np.mean(values))  # NaN where a run had no valid sample, as the headline
     out["valid_samples"] = sum(r["valid_samples"] for r in runs)
@@ -183,12 +184,13 @@ def _summary(errors: list[TrackingErrors], runs: list[dict[str, Any]], protocol:
 
 
 def velocity_table(report: dict[str, Any]) -> str:
-    """Markdown table: one row per (label, range); LVTE/AVTE as mean ± std over seeds, the
-    per-env spread, standing still's errors and the fall rate."""
+    """Markdown table: one row per (label, range); LVTE norm, LVTE per component and AVTE as
+    mean ± std over seeds, the per-env spread, standing still's errors and the fall rate."""
     rows = {(report["label"], name): metrics for name, metrics in report["results"].items()}
-    columns = ["lvte", "lvte_component", "avte", "lvte_env", "avte_env", "standing_lvte", "standing_avte",
-               "fall_rate", "seed_count"]
+    columns = ["lvte_norm", "lvte_per_component", "avte", "lvte_norm_env", "avte_env", "standing_lvte_norm",
+               "standing_avte", "fall_rate", "seed_count"]
     table = markdown_table(rows, columns=columns, labels=("method", "command range"))
-    return rename_columns(table, {"lvte_component": "LVTE per component (= LVTE / 2)", "lvte_env": "LVTE over envs", "avte_env": "AVTE over envs",
-                                  "standing_lvte": "LVTE standing still", "standing_avte": "AVTE standing still",
-                                  "fall_rate": "falls per command", "seed_count": "runs"})
+    return rename_columns(table, {"lvte_norm_env": "LVTE norm over envs", "avte_env": "AVTE over envs",
+                                  "standing_lvte_norm": "LVTE norm standing still",
+                                  "standing_avte": "AVTE standing still", "fall_rate": "falls per command",
+                                  "seed_count": "runs"})

@@ -124,15 +124,39 @@ def _rollout(policy_path, script: Sequence[CommandSegment], protocol: VideoProto
 
 def render_frames(record: dict[str, Any], protocol: VideoProtocol) -> np.ndarray:
     """(F, H, R * W, 3) uint8 frames of a rollout record (see :func:`_rollout`): one tile per
-    robot, its camera following it, and a caption on each."""
-    import mujoco
+    robot, its camera following it, and a caption on each. Each robot's tile is drawn in a scene
+    of its own, whose ground reaches just beyond that robot's path."""
     from PIL import Image
+
+    from slr_warp.evaluation import video_scene as scene
+
+    azimuth = protocol.azimuth_deg
+    if azimuth is None:
+        azimuth = TRACKS_AZIMUTH_DEG if record["tracks"] else AZIMUTH_DEG
+    frames, robots = record["qpos"].shape[:2]
+    with progress("rendering", frames * robots) as advance:
+        tiles = [_render_robot(record, r, protocol, azimuth, advance) for r in range(robots)]
+    out = np.concatenate(tiles, axis=2)
+    for f in range(frames):
+        frame = Image.fromarray(out[f])
+        for r in range(robots):
+            lines = scene.caption_lines(record["times"][f], record["commands"][f], record["measured"][f, r])
+            scene.draw_caption(frame, lines, r * protocol.width, protocol.width)
+        out[f] = np.asarray(frame)
+    return out
+
+
+def _render_robot(record: dict[str, Any], robot: int, protocol: VideoProtocol, azimuth: float,
+                  advance) -> np.ndarray:
+    """(F, H, W, 3) uint8: robot ``robot``'s tiles, without caption."""
+    import mujoco
 
     from slr_warp.evaluation import video_scene as scene
 
     ground = record["ground"]
     terrain = None if ground is None else ground.terrain
-    model = scene.build_scene(ground, record["qpos"][:, :, :2].reshape(-1, 2), (protocol.width, protocol.height))
+    qpos = record["qpos"][:, robot]
+    model = scene.build_scene(ground, qpos[:, :2], (protocol.width, protocol.height))
     data = mujoco.MjData(model)
     try:
         renderer = scene.make_renderer(model, protocol.height, protocol.width)
@@ -142,32 +166,21 @@ def render_frames(record: dict[str, Any], protocol: VideoProtocol) -> np.ndarray
             "or Mesa's EGL, package libegl-mesa0) or MUJOCO_GL=osmesa (libosmesa6) before starting") from exc
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-    azimuth = protocol.azimuth_deg
-    if azimuth is None:
-        azimuth = TRACKS_AZIMUTH_DEG if record["tracks"] else AZIMUTH_DEG
     camera.distance, camera.azimuth = protocol.distance, azimuth
-    lookat, elevation = scene.follow_camera(record["qpos"][:, :, :3], record["fps"], protocol.distance,
-                                            protocol.elevation_deg, azimuth, terrain)
-    frames = []
+    lookat, elevation = scene.follow_camera(qpos[:, :3], record["fps"], protocol.distance, protocol.elevation_deg,
+                                            azimuth, terrain)
+    tiles = np.empty((len(qpos), protocol.height, protocol.width, 3), np.uint8)
     try:
-        with progress("rendering", len(record["qpos"])) as advance:
-            for f, (qpos, command, time_s) in enumerate(zip(record["qpos"], record["commands"], record["times"])):
-                tiles = []
-                for r, q in enumerate(qpos):
-                    data.qpos[:] = q
-                    mujoco.mj_forward(model, data)
-                    camera.lookat[:], camera.elevation = lookat[f, r], elevation[f, r]
-                    renderer.update_scene(data, camera)
-                    tiles.append(renderer.render())
-                frame = Image.fromarray(np.concatenate(tiles, axis=1))
-                for r in range(len(qpos)):
-                    lines = scene.caption_lines(time_s, command, record["measured"][f, r])
-                    scene.draw_caption(frame, lines, r * protocol.width, protocol.width)
-                frames.append(np.asarray(frame))
-                advance(1)
+        for f, q in enumerate(qpos):
+            data.qpos[:] = q
+            mujoco.mj_forward(model, data)
+            camera.lookat[:], camera.elevation = lookat[f], elevation[f]
+            renderer.update_scene(data, camera)
+            tiles[f] = renderer.render()
+            advance(1)
     finally:
         renderer.close()
-    return np.stack(frames)
+    return tiles
 
 
 def record_video(policy_path: str | Path, out_path: str | Path, script: Sequence[CommandSegment] = DEFAULT_SCRIPT,

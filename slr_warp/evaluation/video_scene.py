@@ -81,12 +81,16 @@ def build_scene(ground, around_xy: np.ndarray | None = None, size_px: tuple[int,
     material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = checker.name
     # the ground's geom is white: the MJCF's default grey would tint the texture
     ground_geom = {"material": "ground_material", "rgba": [1.0] * 4, "contype": 0, "conaffinity": 0}
-    if ground is None:  # MuJoCo draws an "infinite" plane as a square of the far distance around its origin
-        xy = np.zeros((1, 2)) if around_xy is None or len(around_xy) == 0 else np.asarray(around_xy)
-        low, high = xy.min(axis=0), xy.max(axis=0)
-        centre = np.round(0.5 * (low + high))  # whole metres: the checker stays on the world's metres
-        half = np.ceil(np.maximum(np.abs(high - centre), np.abs(low - centre))) + VIEW_M
-        world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[*centre, 0.0], size=[*half, 0.25], **ground_geom)
+    # MuJoCo draws an "infinite" plane only as a square of the far distance around its origin: the
+    # plane is sized to the paths instead; under a terrain, at its rim's lowest height less 1 cm, it
+    # carries the ground on to the horizon where the terrain ends (the test tracks are an island)
+    xy = np.zeros((1, 2)) if around_xy is None or len(around_xy) == 0 else np.asarray(around_xy)
+    low, high = xy.min(axis=0), xy.max(axis=0)
+    centre = np.round(0.5 * (low + high))  # whole metres: the checker stays on the world's metres
+    half = np.ceil(np.maximum(np.abs(high - centre), np.abs(low - centre))) + VIEW_M
+    plane_z = 0.0 if ground is None else _rim_height(ground.terrain.heights) - 0.01
+    world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[*centre, plane_z], size=[*half, 0.25], **ground_geom)
+    if ground is None:
         return _metric_sizes(spec.compile())
     heights, origin, scale = _visible_heights(ground.terrain, around_xy)
     ny, nx = heights.shape
@@ -98,6 +102,12 @@ def build_scene(ground, around_xy: np.ndarray | None = None, size_px: tuple[int,
     world.add_geom(type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="terrain",
                    pos=[origin[0] + half_x, origin[1] + half_y, low], **ground_geom)
     return _metric_sizes(spec.compile())
+
+
+def _rim_height(heights: np.ndarray) -> float:
+    """The lowest height on the edge of a height grid [m]."""
+    heights = np.asarray(heights)
+    return float(min(heights[0].min(), heights[-1].min(), heights[:, 0].min(), heights[:, -1].min()))
 
 
 def _visible_heights(terrain, around_xy: np.ndarray | None) -> tuple[np.ndarray, tuple[float, float], float]:
@@ -155,19 +165,18 @@ def make_renderer(model, height: int, width: int):
 
 def follow_camera(base_xyz: np.ndarray, fps: float, distance: float, elevation_deg: float, azimuth_deg: float,
                   terrain) -> tuple[np.ndarray, np.ndarray]:
-    """The camera's targets (F, R, 3) [m] and elevations (F, R) [deg] for each robot's base
-    positions ``base_xyz`` (F, R, 3) [m] at ``fps``: the targets are the positions averaged over
-    FOLLOW_S (centred; shorter windows at the clip's ends); the elevations, raised where
-    ``terrain`` would hide the robot (:func:`lift_camera`), rise before they must and settle
-    after, over the same window, so that the camera never jumps."""
+    """The camera's targets (F, 3) [m] and elevations (F,) [deg] for a robot's base positions
+    ``base_xyz`` (F, 3) [m] at ``fps``: the targets are the positions averaged over FOLLOW_S
+    (centred; shorter windows at the clip's ends); the elevations, raised where ``terrain``
+    would hide the robot (:func:`lift_camera`), rise before they must and settle after, over the
+    same window, so that the camera never jumps."""
     half = int(round(0.5 * FOLLOW_S * fps))
 
     def window(values, reduce):
         return np.stack([reduce(values[max(0, f - half):f + half + 1], axis=0) for f in range(len(values))])
 
     lookat = window(base_xyz, np.mean)
-    raised = np.array([[lift_camera(target, distance, elevation_deg, azimuth_deg, terrain) for target in frame]
-                       for frame in lookat])
+    raised = np.array([lift_camera(target, distance, elevation_deg, azimuth_deg, terrain) for target in lookat])
     return lookat, window(window(raised, np.min), np.mean)
 
 

@@ -1,15 +1,16 @@
 """Explicit estimation (concurrent state estimation): e~_t = phi(o^H_t) regresses measured quantities.
 
-Targets (``ExplicitConfig.targets``, concatenated in order; default 13 values):
-base linear velocity (3, body frame, m/s) and e_t (10: friction, restitution, 4 foot heights
-[m], 4 foot contacts), in their physical units. The policy reads [o_t, sg(e~_t)], the critic
+Targets (``ExplicitConfig.targets``, concatenated in order), in their physical units: by default
+e_t alone (10 values: friction, restitution, 4 foot heights [m], 4 foot contacts), the paper's
+explicit method (``--algo explicit``); ``explicit-velocity`` puts the base linear velocity (3,
+body frame, m/s) before it (13 values). The policy reads [o_t, sg(e~_t)], the critic
 [o_t, sg(e~_t)]: the estimator learns from its regression loss only
 
     L = coef * mean_i mean_k w_ik (e~_ik - y_ik)^2 / mean w,
 
 where w_ik masks the e_t columns of samples whose e_t is stale (an env that cannot refresh e_t
 right after a reset marks them, see :mod:`.extras`; Go2Env refreshes it, so its weights are all
-ones); the velocity columns are always used.
+ones); velocity columns, where estimated, are always used.
 """
 
 from __future__ import annotations
