@@ -137,6 +137,18 @@ def test_the_camera_follows_the_robot_however_far_it_walks():
         assert_robot_on_ground(frames[f], f"frame {f}")
 
 
+def test_the_camera_target_is_the_base_averaged_over_0_4_s_and_cuts_at_a_reset():
+    from slr_warp.evaluation.video_scene import follow_camera
+
+    x = np.array([0.0, 0.1, 0.2, 0.3, 0.4, 5.0, 5.1, 5.2])  # a fall's reset between frames 4 and 5
+    base = np.stack([x, np.zeros(8), np.full(8, 0.3)], axis=-1)
+    lookat, elevation = follow_camera(base, 10.0, 2.2, -20.0, 135.0, None)  # 10 fps: +-2 frames
+    # by hand: frame 2 averages frames 0-4; frame 4 only 2-4 (5 and 6 follow the reset); frame 5 only 5-7
+    np.testing.assert_allclose(lookat[[0, 2, 4, 5, 7], 0], [0.1, 0.2, 0.3, 5.1, 5.1])
+    np.testing.assert_allclose(lookat[:, 2], 0.3)
+    assert elevation.tolist() == [-20.0] * 8  # a plane hides nothing
+
+
 def camera_position(lookat: np.ndarray, distance: float, elevation_deg: float, azimuth_deg: float) -> np.ndarray:
     """Where MuJoCo's free camera sits [m]: ``distance`` back from ``lookat`` along its line of sight."""
     e, a = np.radians(elevation_deg), np.radians(azimuth_deg)

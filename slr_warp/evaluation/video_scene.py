@@ -3,9 +3,9 @@ and the caption, drawn with MuJoCo's offscreen renderer.
 
 Lengths are metres throughout: MuJoCo takes its clip planes, fog and shadow sizes as fractions of
 the model's extent, which a terrain makes ~200 m, so they are set from the constants below once
-the model is compiled. A terrain's heightfield is cut to the part the camera can see (the
-robots' paths plus ``VIEW_M``), beyond the fog's end, which keeps a software renderer's work
-per frame small.
+the model is compiled. The ground reaches ``VIEW_M`` beyond the path of the robot a scene is
+drawn for, past the fog's end: a terrain's heightfield is cut to it, which keeps a software
+renderer's work per frame small, and a plane of that size lies under it.
 """
 
 from __future__ import annotations
@@ -44,6 +44,8 @@ SUN_DIR = (0.45, 0.25, -0.86)
 FOLLOW_S = 0.4
 """The camera looks at the base position averaged over this window [s], centred, so that the
 gait's bobbing does not shake the picture."""
+RESET_JUMP_M = 1.0
+"""A base that moves farther between two frames [m] was reset (a fall): the camera cuts to it."""
 CAMERA_CLEARANCE_M = 0.3
 """Least height of the camera and its line of sight above a terrain [m]."""
 
@@ -82,19 +84,19 @@ def build_scene(ground, around_xy: np.ndarray | None = None, size_px: tuple[int,
     # the ground's geom is white: the MJCF's default grey would tint the texture
     ground_geom = {"material": "ground_material", "rgba": [1.0] * 4, "contype": 0, "conaffinity": 0}
     # MuJoCo draws an "infinite" plane only as a square of the far distance around its origin: the
-    # plane is sized to the paths instead; under a terrain, at its rim's lowest height less 1 cm, it
+    # plane is sized to the paths instead; under a terrain, 1 cm below its lowest point drawn, it
     # carries the ground on to the horizon where the terrain ends (the test tracks are an island)
     xy = np.zeros((1, 2)) if around_xy is None or len(around_xy) == 0 else np.asarray(around_xy)
     low, high = xy.min(axis=0), xy.max(axis=0)
     centre = np.round(0.5 * (low + high))  # whole metres: the checker stays on the world's metres
     half = np.ceil(np.maximum(np.abs(high - centre), np.abs(low - centre))) + VIEW_M
-    plane_z = 0.0 if ground is None else _rim_height(ground.terrain.heights) - 0.01
-    world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[*centre, plane_z], size=[*half, 0.25], **ground_geom)
     if ground is None:
+        world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[*centre, 0.0], size=[*half, 0.25], **ground_geom)
         return _metric_sizes(spec.compile())
     heights, origin, scale = _visible_heights(ground.terrain, around_xy)
     ny, nx = heights.shape
     low = float(heights.min())
+    world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[*centre, low - 0.01], size=[*half, 0.25], **ground_geom)
     span = max(float(heights.max()) - low, 1e-3)
     half_x, half_y = 0.5 * (nx - 1) * scale, 0.5 * (ny - 1) * scale
     spec.add_hfield(name="terrain", nrow=ny, ncol=nx, size=[half_x, half_y, span, 0.05],
@@ -102,12 +104,6 @@ def build_scene(ground, around_xy: np.ndarray | None = None, size_px: tuple[int,
     world.add_geom(type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="terrain",
                    pos=[origin[0] + half_x, origin[1] + half_y, low], **ground_geom)
     return _metric_sizes(spec.compile())
-
-
-def _rim_height(heights: np.ndarray) -> float:
-    """The lowest height on the edge of a height grid [m]."""
-    heights = np.asarray(heights)
-    return float(min(heights[0].min(), heights[-1].min(), heights[:, 0].min(), heights[:, -1].min()))
 
 
 def _visible_heights(terrain, around_xy: np.ndarray | None) -> tuple[np.ndarray, tuple[float, float], float]:
@@ -167,13 +163,20 @@ def follow_camera(base_xyz: np.ndarray, fps: float, distance: float, elevation_d
                   terrain) -> tuple[np.ndarray, np.ndarray]:
     """The camera's targets (F, 3) [m] and elevations (F,) [deg] for a robot's base positions
     ``base_xyz`` (F, 3) [m] at ``fps``: the targets are the positions averaged over FOLLOW_S
-    (centred; shorter windows at the clip's ends); the elevations, raised where ``terrain``
-    would hide the robot (:func:`lift_camera`), rise before they must and settle after, over the
-    same window, so that the camera never jumps."""
+    (centred; shorter windows at the clip's ends and at a reset, where the base jumps by more
+    than RESET_JUMP_M between frames); the elevations, raised where ``terrain`` would hide the
+    robot (:func:`lift_camera`), rise before they must and settle after, over the same window, so
+    that the camera never jumps but with the robot."""
     half = int(round(0.5 * FOLLOW_S * fps))
+    jumps = np.linalg.norm(np.diff(base_xyz[:, :2], axis=0), axis=-1) > RESET_JUMP_M
+    piece = np.concatenate([[0], np.cumsum(jumps)])  # frames between resets
 
     def window(values, reduce):
-        return np.stack([reduce(values[max(0, f - half):f + half + 1], axis=0) for f in range(len(values))])
+        out = []
+        for f in range(len(values)):
+            near = np.arange(max(0, f - half), min(len(values), f + half + 1))
+            out.append(reduce(values[near[piece[near] == piece[f]]], axis=0))
+        return np.stack(out)
 
     lookat = window(base_xyz, np.mean)
     raised = np.array([lift_camera(target, distance, elevation_deg, azimuth_deg, terrain) for target in lookat])
