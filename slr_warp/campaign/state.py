@@ -65,6 +65,8 @@ class CampaignState:
     """
 
     def __init__(self, run_dir: RunDir, data: dict[str, Any]):
+        from slr_warp.evaluation.metrics import rename_legacy_lvte_keys
+
         problem = _shape_problem(data)
         if problem:
             raise ValueError(problem)
@@ -74,6 +76,12 @@ class CampaignState:
         problems = plan_problems(self.plan)
         if problems:
             raise ValueError(f"the plan: {problems[0]}")
+        for key, record in data.get("quick_eval", {}).items():  # a state written before LVTE was labelled
+            record = rename_legacy_lvte_keys(record)
+            if "lvte_norm" in record and "lvte_per_component" not in record:
+                norm = record["lvte_norm"]
+                record["lvte_per_component"] = None if norm is None else norm / 2.0
+            data["quick_eval"][key] = record
 
     @classmethod
     def open(cls, run_dir: RunDir, plan: Plan | None, extend_to: int | None = None) -> CampaignState:

@@ -163,7 +163,7 @@ def _curves_problems(args: argparse.Namespace) -> list[str]:
     return problems
 
 
-def _rollout_problems(args: argparse.Namespace, suffixes: tuple[str, ...], what: str) -> list[str]:
+def _rollout_problems(args: argparse.Namespace, suffixes: tuple[str, ...], what: str, terrain: str) -> list[str]:
     """The checks of ``play`` and ``video``: the policy file, ``--out``'s suffix, the terrain, the
     command segments."""
     from slr_warp.checks import input_problems
@@ -174,7 +174,7 @@ def _rollout_problems(args: argparse.Namespace, suffixes: tuple[str, ...], what:
     if args.out and not args.out.lower().endswith(suffixes):
         ending = ", ".join(suffixes[:-1]) + " or " + suffixes[-1]
         problems.append(f"--out {args.out!r}: {what}, give a path ending in {ending}")
-    if args.terrain != "tests" and (terrain_problem := spec_problem(args.terrain)):
+    if terrain != "tests" and (terrain_problem := spec_problem(terrain)):
         problems.append(f"{terrain_problem} (or tests: the terrain-test tracks)")
     for text in args.command or ():
         try:
@@ -185,7 +185,36 @@ def _rollout_problems(args: argparse.Namespace, suffixes: tuple[str, ...], what:
 
 
 def _play_problems(args: argparse.Namespace) -> list[str]:
-    return _rollout_problems(args, (".usda", ".usdc", ".usd"), "the recording is a USD file")
+    return _rollout_problems(args, (".usda", ".usdc", ".usd"), "the recording is a USD file", args.terrain)
+
+
+def video_terrain(args: argparse.Namespace) -> str:
+    """``--terrain``, ``tests`` where tracks are given, ``plane`` by default."""
+    return "tests" if args.track else args.terrain or "plane"
+
+
+def video_robots(args: argparse.Namespace) -> int:
+    """``--robots``, by default 1, or one per ``--track``."""
+    return args.robots or (len(args.track) if args.track else 1)
+
+
+def _track_problems(args: argparse.Namespace) -> list[str]:
+    from slr_warp.evaluation.terrain_suite import parse_track
+
+    if not args.track:
+        return []
+    problems = []
+    if args.terrain not in (None, "tests"):
+        problems.append(f"--track lays the terrain-test tracks: leave out --terrain {args.terrain} (or give tests)")
+    for text in args.track:
+        try:
+            parse_track(text)
+        except ValueError as exc:
+            problems.append(f"--track: {exc}")
+    if args.robots is not None and args.robots % len(args.track):
+        problems.append(f"--robots {args.robots}: the robots are shared out evenly over the {len(args.track)} "
+                        "tracks, give a multiple of their number")
+    return problems
 
 
 def _video_problems(args: argparse.Namespace) -> list[str]:
@@ -193,7 +222,8 @@ def _video_problems(args: argparse.Namespace) -> list[str]:
                 f"framebuffer is {VIDEO_TILE_MAX[0]} x {VIDEO_TILE_MAX[1]} px): lower --{flag}"
                 for flag, value, limit in (("width", args.width, VIDEO_TILE_MAX[0]), ("height", args.height, VIDEO_TILE_MAX[1]))
                 if value > limit]
-    return problems + _rollout_problems(args, (".mp4", ".gif"), "the video is written as .mp4 or .gif")
+    return (problems + _rollout_problems(args, (".mp4", ".gif"), "the video is written as .mp4 or .gif",
+                                         video_terrain(args)) + _track_problems(args))
 
 
 def sim2sim_command(text: str) -> tuple[float, float, float]:
@@ -261,7 +291,7 @@ def _rollout_envs(args: argparse.Namespace) -> int | None:
 
         return args.trials * (len(args.track) if args.track else len(default_suite()))
     if args.subcommand == "video":
-        return args.robots
+        return video_robots(args)
     return getattr(args, "num_envs", None) if args.subcommand in ("velocity", "latent", "play") else None
 
 

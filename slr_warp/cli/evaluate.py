@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from slr_warp.cli.eval_checks import export_dir, export_files, out_dir, sim2sim_command
+from slr_warp.cli.eval_checks import export_dir, export_files, out_dir, sim2sim_command, video_robots, video_terrain
 
 
 def _common(p: argparse.ArgumentParser, *, checkpoint: bool = True, out_dir: bool = True) -> None:
@@ -112,9 +112,13 @@ def build_parser() -> argparse.ArgumentParser:
     vi.add_argument("policy", help="checkpoint or exported TorchScript policy (.pt)")
     vi.add_argument("--device", default="cpu", help="where the policy and the env run (default: cpu)")
     vi.add_argument("--out", default=None, help=".mp4 or .gif (default: <policy folder>/walk.mp4)")
-    vi.add_argument("--robots", type=int, default=1, help="robots drawn side by side")
-    vi.add_argument("--terrain", default="plane", help="plane, a preset (flat, rough, all-types, analysis), "
-                                                      "'tests' (the terrain-test tracks) or a .usda scene")
+    vi.add_argument("--robots", type=int, default=None, help="robots drawn side by side (default: 1, or one per "
+                                                             "--track)")
+    vi.add_argument("--terrain", default=None, help="plane (the default), a preset (flat, rough, all-types, "
+                                                    "analysis), 'tests' (the terrain-test tracks) or a .usda scene")
+    vi.add_argument("--track", action="append", default=None, metavar="KIND[:KEY=VALUE,...]",
+                    help="a terrain-test track (repeatable, as for 'terrain'; implies --terrain tests), e.g. "
+                         "stairs_up or step:height=0.2")
     vi.add_argument("--command", action="append", default=None, metavar="VX,VY,YAW:SECONDS",
                     help="command segment (repeatable), e.g. 0.5,0,0:4; default: walk, turn, side-step, stand")
     vi.add_argument("--width", type=int, default=640, help="width of one robot's picture [px]")
@@ -134,14 +138,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _velocity(args: argparse.Namespace, staged) -> dict:
     from slr_warp.evaluation.reporting import write_report
-    from slr_warp.evaluation.velocity import VelocityProtocol, evaluate_velocity, velocity_table
+    from slr_warp.evaluation.velocity import TABLE_TITLE, VelocityProtocol, evaluate_velocity, velocity_table
 
     protocol = VelocityProtocol(num_envs=args.num_envs, ranges=tuple(args.ranges), seeds=tuple(args.seeds),
                                 commands_per_env=args.commands_per_env, hold_s=args.hold, settle_s=args.settle)
     report = evaluate_velocity(args.checkpoint, protocol, args.device, args.label)
     table = velocity_table(report)
     folder = out_dir(args, args.checkpoint[0])
-    write_report(staged.folder(folder), args.name, report, table, "Velocity tracking (LVTE m^2/s^2, AVTE rad^2/s^2)")
+    write_report(staged.folder(folder), args.name, report, table, TABLE_TITLE)
     return {"table": table, "json": folder / f"{args.name}.json", "markdown": folder / f"{args.name}.md"}
 
 
@@ -229,12 +233,15 @@ def _play(args: argparse.Namespace, staged) -> dict:
 
 def _video(args: argparse.Namespace, staged) -> dict:
     from slr_warp.evaluation.play import DEFAULT_SCRIPT, parse_segment
+    from slr_warp.evaluation.terrain_suite import parse_track
     from slr_warp.evaluation.video import VideoProtocol, record_video
 
     script = tuple(parse_segment(text) for text in args.command) if args.command else DEFAULT_SCRIPT
     (out,) = staged.files
-    protocol = VideoProtocol(robots=args.robots, width=args.width, height=args.height, fps=args.fps)
-    summary = record_video(args.policy, staged.path(out), script, protocol, args.terrain, args.device, args.seed)
+    tracks = [parse_track(text) for text in args.track] if args.track else None
+    protocol = VideoProtocol(robots=video_robots(args), width=args.width, height=args.height, fps=args.fps)
+    summary = record_video(args.policy, staged.path(out), script, protocol, video_terrain(args), args.device,
+                           args.seed, tracks)
     print(f"wrote {summary['frames']} frames at {summary['fps']:g} fps ({summary['size'][0]} x {summary['size'][1]} px), "
           f"falls per robot {summary['falls']}, base moved {', '.join(f'{m:.2f}' for m in summary['base_moved_m'])} m")
     return {"video": out}
