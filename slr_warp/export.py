@@ -35,7 +35,7 @@ import torch
 from torch import Tensor, nn
 
 from slr_warp.algorithms.methods.policy import LatentActorCritic
-from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic, flatten_history
+from slr_warp.algorithms.networks import ActorCritic, flatten_history
 from slr_warp.envs.config import EnvConfig
 from slr_warp.envs.observations import observation_scales
 from slr_warp.envs.pd_control import joint_action_scales
@@ -75,34 +75,26 @@ TARGET_RULE = (
 
 
 def method_name(policy: nn.Module) -> str:
-    """``"slr"`` for :class:`SLRActorCritic`, ``"ppo"`` for :class:`ActorCritic`, the method's
-    name (``"explicit"``, ``"him"``, ...) for a :class:`LatentActorCritic`."""
-    if isinstance(policy, SLRActorCritic):
-        return "slr"
+    """``"ppo"`` for :class:`ActorCritic`, the method's name (``"slr"``, ``"explicit"``, ``"him"``,
+    ...) for a :class:`LatentActorCritic`."""
     if isinstance(policy, ActorCritic):
         return "ppo"
     if isinstance(policy, LatentActorCritic):
         return policy.method
-    raise TypeError(
-        f"cannot export a {type(policy).__name__}: expected SLRActorCritic, ActorCritic or LatentActorCritic"
-    )
+    raise TypeError(f"cannot export a {type(policy).__name__}: expected ActorCritic or LatentActorCritic")
 
 
 def _deployed_encoder(policy: nn.Module) -> nn.Module | None:
     """The module flat history (B, H*O) -> actor latent of ``policy``; None for plain PPO."""
-    if isinstance(policy, SLRActorCritic):
-        return policy.encoder
-    if isinstance(policy, LatentActorCritic):
-        return policy.inference_encoder()
-    return None
+    return policy.inference_encoder() if isinstance(policy, LatentActorCritic) else None
 
 
 class DeployablePolicy(nn.Module):
     """Proprioception in, joint targets (or raw actions) out; a copy of the actor (and encoder).
 
     Args:
-        policy: a trained :class:`SLRActorCritic`, :class:`ActorCritic` or
-            :class:`LatentActorCritic`; it is copied, never modified.
+        policy: a trained :class:`ActorCritic` or :class:`LatentActorCritic`; it is copied,
+            never modified.
         default_joint_pos: (12,) nominal joint angles (rad), tree order.
         action_scale: rad per unit action, one value or (12,) per joint.
         action_clip: actions are clipped to [-action_clip, action_clip] before scaling.

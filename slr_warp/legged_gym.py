@@ -17,7 +17,8 @@ networks read this project's observation o_t (tree joint order, layout of
   (ours reads [o_t, z], theirs [z, o_t]);
 * actor, last layer: the rows (and biases) permuted from their joint order to tree order.
 
-The result is an SLR :class:`~slr_warp.algorithms.networks.SLRActorCritic` with a fresh critic
+The result is an SLR policy (a :class:`~slr_warp.algorithms.methods.policy.LatentActorCritic` over
+SLR's latent block) with a fresh critic
 and transition model (the files hold neither), saved as iteration 0 of a training run without an
 env state: every ``slr-eval`` command reads it, and ``train_slr.py --resume`` starts a fine-tune
 from its weights.
@@ -304,7 +305,8 @@ def import_legged_gym(
                             actor.weights[0][:, latent_columns]), dim=1)  # ours: [o_t, z]
     actor_w[-1], actor_b[-1] = actor_w[-1][rows], actor_b[-1][rows]
     with torch.no_grad():
-        for module, weights, biases in ((policy.encoder, encoder_w, encoder.biases), (policy.actor, actor_w, actor_b)):
+        for module, weights, biases in ((policy.inference_encoder(), encoder_w, encoder.biases),
+                                        (policy.actor, actor_w, actor_b)):
             linears = [m for m in module if isinstance(m, nn.Linear)]
             for layer, w, b in zip(linears, weights, biases):
                 layer.weight.copy_(w)

@@ -4,7 +4,8 @@ import torch
 from torch import nn
 
 from slr_warp.algorithms.config import NetworkConfig, paper_network, released_network
-from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic, mlp
+from slr_warp.algorithms.networks import ActorCritic, mlp
+from tiny_configs import slr_policy
 
 SMALL = NetworkConfig(
     actor_hidden_dims=(16, 16),
@@ -35,20 +36,20 @@ def test_mlp_elu_between_layers_and_linear_output():
 
 
 def test_paper_sizes():
-    policy = SLRActorCritic(45, 12, 10, paper_network())
-    assert _linear_shapes(policy.encoder) == [(450, 256), (256, 128), (128, 20)]
+    policy = slr_policy(45, 12, 10, paper_network())
+    assert _linear_shapes(policy.blocks["slr"].encoder) == [(450, 256), (256, 128), (128, 20)]
     assert _linear_shapes(policy.actor) == [(65, 512), (512, 256), (256, 128), (128, 12)]
     assert _linear_shapes(policy.critic) == [(65, 512), (512, 256), (256, 128), (128, 1)]
-    assert _linear_shapes(policy.transition) == [(32, 256), (256, 128), (128, 20)]
-    released = SLRActorCritic(45, 12, 10, released_network())
-    assert _linear_shapes(released.encoder) == [(450, 256), (256, 128), (128, 64), (64, 20)]
-    assert _linear_shapes(released.transition) == [(32, 32), (32, 20)]
+    assert _linear_shapes(policy.blocks["slr"].transition) == [(32, 256), (256, 128), (128, 20)]
+    released = slr_policy(45, 12, 10, released_network())
+    assert _linear_shapes(released.blocks["slr"].encoder) == [(450, 256), (256, 128), (128, 64), (64, 20)]
+    assert _linear_shapes(released.blocks["slr"].transition) == [(32, 32), (32, 20)]
     assert torch.allclose(policy.action_std, torch.ones(12))
 
 
 def test_act_shapes_and_inference_is_mean():
     torch.manual_seed(0)
-    policy = SLRActorCritic(45, 12, 10, SMALL)
+    policy = slr_policy(45, 12, 10, SMALL)
     obs, history, actions = _inputs()
     step = policy.act(obs, history)
     assert (
@@ -68,7 +69,7 @@ def test_act_shapes_and_inference_is_mean():
 
 def test_actor_loss_gives_zero_gradient_to_encoder():
     torch.manual_seed(0)
-    policy = SLRActorCritic(45, 12, 10, SMALL)
+    policy = slr_policy(45, 12, 10, SMALL)
     obs, history, actions = _inputs()
     ev = policy.evaluate(obs, history, actions)
     (
@@ -77,7 +78,7 @@ def test_actor_loss_gives_zero_gradient_to_encoder():
         + policy.act_inference(obs, history).square().mean()
     ).backward()
     assert all(
-        p.grad is None or torch.count_nonzero(p.grad) == 0 for p in policy.encoder.parameters()
+        p.grad is None or torch.count_nonzero(p.grad) == 0 for p in policy.blocks["slr"].encoder.parameters()
     )
     assert any(
         p.grad is not None and torch.count_nonzero(p.grad) > 0 for p in policy.actor.parameters()
@@ -86,11 +87,11 @@ def test_actor_loss_gives_zero_gradient_to_encoder():
 
 def test_critic_loss_reaches_encoder():
     torch.manual_seed(0)
-    policy = SLRActorCritic(45, 12, 10, SMALL)
+    policy = slr_policy(45, 12, 10, SMALL)
     obs, history, _ = _inputs()
     policy.value(obs, history).square().mean().backward()
     assert all(
-        p.grad is not None and torch.count_nonzero(p.grad) > 0 for p in policy.encoder.parameters()
+        p.grad is not None and torch.count_nonzero(p.grad) > 0 for p in policy.blocks["slr"].encoder.parameters()
     )
     assert all(p.grad is None for p in policy.actor.parameters())
 

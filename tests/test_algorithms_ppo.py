@@ -110,7 +110,7 @@ def test_update_changes_parameters_and_logs_finite(method):
     for name in ("actor.0.weight", "critic.0.weight", "log_std"):
         assert not torch.equal(before[name], after[name]), name
     if method == "slr":
-        for name in ("encoder.0.weight", "transition.0.weight"):
+        for name in ("blocks.slr.encoder.0.weight", "blocks.slr.transition.0.weight"):
             assert not torch.equal(before[name], after[name]), name
     assert 1e-5 <= logs["lr"] <= 1e-2
 
@@ -167,7 +167,7 @@ def test_state_round_trip_through_a_file(tmp_path):
     write_atomic(tmp_path / "model.pt", ppo.state_dict())
     torch.manual_seed(123)
     fresh = build_algorithm(_cfg(), SHAPES)
-    assert not torch.equal(fresh.policy.encoder[0].weight, ppo.policy.encoder[0].weight)
+    assert not torch.equal(fresh.policy.blocks["slr"].encoder[0].weight, ppo.policy.blocks["slr"].encoder[0].weight)
     fresh.load_state_dict(torch.load(tmp_path / "model.pt", weights_only=True))
     assert fresh.learning_rate == pytest.approx(3.3e-4)
     assert all(float(g["lr"]) == pytest.approx(3.3e-4) for g in fresh.optimizer.param_groups)

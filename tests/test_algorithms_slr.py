@@ -5,7 +5,6 @@ import torch
 from torch import nn
 
 from slr_warp.algorithms.config import SLRConfig
-from slr_warp.algorithms.networks import SLRActorCritic
 from slr_warp.algorithms.slr import (
     SLRLoss,
     masked_mean,
@@ -14,7 +13,7 @@ from slr_warp.algorithms.slr import (
     triplet_loss_released,
 )
 from slr_warp.algorithms.storage import Batch
-from tiny_configs import SMALL
+from tiny_configs import SMALL, slr_policy
 
 
 # Hand-picked 2-D latents. Sample 0: d_pos = ||(0,0)-(1,0)||^2 = 1, d_neg = ||(0,0)-(0,2)||^2 = 4.
@@ -106,7 +105,7 @@ def _stub_batch(dones):
 
 
 def test_extension_paper_numbers_and_reset_mask():
-    ext = SLRLoss(SLRConfig(variant="paper", coef=1.0, margin=1.0))
+    ext = SLRLoss(SLRConfig(variant="paper", coef=1.0, margin=1.0), model=_StubPolicy())
     loss, logs = ext.loss(_stub_batch([0.0, 0.0]), _StubPolicy())
     # per sample: max(4 - 1 + 1, 0) = 4, max(0.25 - 1 + 1, 0) = 0.25 -> mean 2.125
     assert loss.item() == 2.125 and logs["triplet"].item() == 2.125
@@ -119,7 +118,7 @@ def test_extension_paper_numbers_and_reset_mask():
 
 
 def test_extension_released_numbers_and_coefficient():
-    ext = SLRLoss(SLRConfig(variant="released", coef=1e-3, margin=2.0))
+    ext = SLRLoss(SLRConfig(variant="released", coef=1e-3, margin=2.0), model=_StubPolicy())
     loss, logs = ext.loss(_stub_batch([0.0, 0.0]), _StubPolicy())
     # per sample: 4 + max(0, 2 - 1) = 5, 0.25 + 1 = 1.25 -> mean 3.125, times 1e-3
     assert logs["triplet"].item() == 3.125
@@ -150,19 +149,19 @@ def _is_zero(module: nn.Module) -> bool:
 
 def test_triplet_loss_trains_encoder_and_transition_not_actor():
     torch.manual_seed(0)
-    policy = SLRActorCritic(5, 2, 3, SMALL)
+    policy = slr_policy(5, 2, 3, SMALL)
     loss, _ = SLRLoss().loss(_random_batch(), policy)
     assert loss.item() > 0.0
     loss.backward()
-    assert not _is_zero(policy.encoder)
-    assert not _is_zero(policy.transition)
+    assert not _is_zero(policy.blocks["slr"].encoder)
+    assert not _is_zero(policy.blocks["slr"].transition)
     assert _is_zero(policy.actor) and _is_zero(policy.critic) and policy.log_std.grad is None
 
 
 @pytest.mark.parametrize("detach_next_latent", [False, True])
 def test_gradient_through_next_history_follows_config(detach_next_latent):
     torch.manual_seed(0)
-    policy = SLRActorCritic(5, 2, 3, SMALL)
+    policy = slr_policy(5, 2, 3, SMALL)
     batch = _random_batch()
     batch.next_history.requires_grad_(True)
     cfg = SLRConfig(detach_negative=True, detach_next_latent=detach_next_latent)

@@ -7,12 +7,13 @@ import pytest
 import torch
 
 from slr_warp.algorithms.config import NetworkConfig
-from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic
+from slr_warp.algorithms.networks import ActorCritic
 from slr_warp.envs.config import go2_env
 from slr_warp.envs.observations import observation_scales
 from slr_warp.evaluation.loading import EvaluationError
 from slr_warp.export import DeployablePolicy, export_policy, policy_metadata
 from slr_warp.robots import go2
+from tiny_configs import slr_policy
 
 ort = pytest.importorskip("onnxruntime")
 pytestmark = [
@@ -33,7 +34,7 @@ H, O, A = 10, 45, 12
 def _policy(method: str) -> torch.nn.Module:
     torch.manual_seed(0)
     if method == "slr":
-        return SLRActorCritic(O, A, H, SMALL)
+        return slr_policy(O, A, H, SMALL)
     return ActorCritic(O, A, SMALL)
 
 
@@ -168,7 +169,7 @@ def test_module_holds_no_critic_or_transition(exported):
     exported_count = sum(p.numel() for p in module.parameters())
     expected = sum(p.numel() for p in policy.actor.parameters())
     if method == "slr":
-        expected += sum(p.numel() for p in policy.encoder.parameters())
+        expected += sum(p.numel() for p in policy.blocks["slr"].encoder.parameters())
     assert exported_count == expected
 
 

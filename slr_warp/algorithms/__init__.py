@@ -41,7 +41,6 @@ _SUBMODULE = {
     "mlp": "networks",
     "PolicyEvaluation": "networks",
     "PolicyStep": "networks",
-    "SLRActorCritic": "networks",
     "Extension": "ppo",
     "gaussian_kl": "ppo",
     "PPO": "ppo",

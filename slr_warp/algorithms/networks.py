@@ -1,4 +1,4 @@
-"""Networks: an MLP builder, the plain PPO actor-critic and the SLR actor-critic.
+"""Networks: an MLP builder, the Gaussian actor-critic base and the plain PPO actor-critic.
 
 Shapes: ``B`` batch (environments or flattened samples), ``O`` observation size (45),
 ``H`` history length (10), ``A`` action size (12), ``Z`` latent size (20).
@@ -15,9 +15,9 @@ All policies share one interface, so PPO does not know which method it trains:
 * ``value(obs, history, privileged=None) -> Tensor``: V (B,), e.g. to bootstrap the last step.
 
 ``privileged`` maps rollout-extra names to (B, ...) tensors of training-only quantities
-(e_t, base velocity, ...); the two policies here ignore it, as :class:`ActorCritic` ignores
-``history`` (it may be ``None``). Policies of the baselines live in
-:mod:`slr_warp.algorithms.methods`.
+(e_t, base velocity, ...); :class:`ActorCritic` ignores it and ``history`` (it may be ``None``).
+SLR and the baselines are :class:`~slr_warp.algorithms.methods.policy.LatentActorCritic` over
+latent blocks (:mod:`slr_warp.algorithms.methods`).
 """
 
 from __future__ import annotations
@@ -165,54 +165,3 @@ class ActorCritic(_GaussianActorCritic):
         self, obs: Tensor, history: Tensor | None, privileged: Privileged = None
     ) -> tuple[Tensor, Tensor]:
         return obs, obs
-
-
-class SLRLatent:
-    """SLR's latent maths on the modules ``encoder`` (phi, H*O -> Z) and ``transition`` (mu,
-    Z + A -> Z) of the class it is mixed into: the SLR policy here and SLR's block of a combined
-    method (:class:`~slr_warp.algorithms.methods.self_learned.SelfLearnedLatent`)."""
-
-    encoder: nn.Module
-    transition: nn.Module
-
-    def encode(self, history: Tensor) -> Tensor:
-        """z = phi(o^H): history (B, H, O) or already flat (B, H*O) -> (B, Z)."""
-        return self.encoder(flatten_history(history))
-
-    def predict_next_latent(self, latent: Tensor, actions: Tensor) -> Tensor:
-        """z~_{t+1} = mu([z_t, a_t]): latent (B, Z), actions (B, A) -> (B, Z)."""
-        return self.transition(torch.cat((latent, actions), dim=-1))
-
-
-class SLRActorCritic(SLRLatent, _GaussianActorCritic):
-    """SLR networks: encoder phi, actor pi, critic V and transition model mu.
-
-    * z_t = phi(o^H_t): history (B, H, O) flattened to (B, H*O) -> (B, Z), no output activation;
-    * a_t ~ pi([o_t, sg(z_t)]): the actor never sends gradient into the encoder;
-    * v_t = V([o_t, z_t]): the critic's gradient does reach the encoder;
-    * z~_{t+1} = mu([z_t, a_t]) -> (B, Z), used only by the triplet loss.
-    """
-
-    def __init__(
-        self,
-        obs_dim: int,
-        action_dim: int,
-        history_length: int,
-        network: NetworkConfig | None = None,
-    ) -> None:
-        network = network or NetworkConfig()
-        super().__init__(action_dim, network.init_noise_std)
-        self.obs_dim = obs_dim
-        self.history_length = history_length
-        self.latent_dim = network.latent_dim
-        act, z = network.activation, network.latent_dim
-        self.encoder = mlp(history_length * obs_dim, network.encoder_hidden_dims, z, act)
-        self.actor = mlp(obs_dim + z, network.actor_hidden_dims, action_dim, act)
-        self.critic = mlp(obs_dim + z, network.critic_hidden_dims, 1, act)
-        self.transition = mlp(z + action_dim, network.transition_hidden_dims, z, act)
-
-    def _inputs(
-        self, obs: Tensor, history: Tensor | None, privileged: Privileged = None
-    ) -> tuple[Tensor, Tensor]:
-        latent = self.encode(history)
-        return torch.cat((obs, latent.detach()), dim=-1), torch.cat((obs, latent), dim=-1)

@@ -89,7 +89,7 @@ class PPO:
 
     Args:
         policy: :class:`~slr_warp.algorithms.networks.ActorCritic` or
-            :class:`~slr_warp.algorithms.networks.SLRActorCritic` (or alike).
+            :class:`~slr_warp.algorithms.methods.policy.LatentActorCritic` (or alike).
         cfg: hyper-parameters; paper defaults when ``None``.
         extensions: name -> extension whose loss is added to the PPO loss.
     """
@@ -308,7 +308,12 @@ class PPO:
         }
 
     def load_state_dict(self, state: Mapping[str, Any], load_optimizer: bool = True) -> None:
-        """Inverse of :meth:`state_dict`; ``load_optimizer=False`` restores the model only."""
+        """Inverse of :meth:`state_dict`; ``load_optimizer=False`` restores the model only. A
+        model saved under older parameter names (the policy's ``legacy_names``) is renamed; its
+        optimiser state, kept by parameter position, needs nothing: the order is the same."""
+        renamed = self.policy.legacy_names(state["model"]) if hasattr(self.policy, "legacy_names") else {}
+        if renamed:
+            state = {**state, "model": {renamed.get(k, k): v for k, v in state["model"].items()}}
         self.policy.load_state_dict(state["model"])
         for name, ext in self.extensions.items():
             if name in state.get("extensions", {}):
@@ -316,3 +321,4 @@ class PPO:
         if load_optimizer:
             self.optimizer.load_state_dict(state["optimizer"])
             self._set_learning_rate(float(state["learning_rate"]))
+

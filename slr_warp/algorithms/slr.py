@@ -88,8 +88,8 @@ class SLRLoss:
 
     ``model`` (default: the policy passed to :meth:`loss`) must provide
     ``encode(history) -> (B, Z)`` and ``predict_next_latent(latent, actions) -> (B, Z)``
-    (:class:`~slr_warp.algorithms.networks.SLRActorCritic`, or the SLR block of a combined
-    method, :class:`~slr_warp.algorithms.methods.self_learned.SelfLearnedLatent`); the batch
+    (SLR's latent block, :class:`~slr_warp.algorithms.methods.self_learned.SelfLearnedLatent`,
+    of the SLR policy or of a combined method); the batch
     must carry ``history`` and ``next_history``. The networks live in the policy, so this
     object owns no parameters and its state is only its configuration.
     """
@@ -110,7 +110,7 @@ class SLRLoss:
         if batch.history is None or batch.next_history is None:
             raise ValueError("the SLR loss needs history and next_history in the rollout storage")
         cfg = self.cfg
-        model = self.model if self.model is not None else policy
+        model = self.model if self.model is not None else policy.blocks["slr"]
         # one encoder pass over o^H_t and o^H_{t+1} together: half the kernel launches of two passes
         latent, next_latent = model.encode(torch.cat((batch.history, batch.next_history))).chunk(2)
         prediction = model.predict_next_latent(latent, batch.actions)

@@ -55,7 +55,7 @@ def load_policy(checkpoint_path: str | Path, device: str | torch.device = "cpu")
         device: where the policy's parameters go.
 
     Returns:
-        (policy in eval mode: ``SLRActorCritic`` or ``ActorCritic``, the run's ``TrainConfig``).
+        (policy in eval mode: ``LatentActorCritic`` or ``ActorCritic``, the run's ``TrainConfig``).
 
     Raises:
         EvaluationError: the file is missing, unreadable, or not a slr-warp training checkpoint.
@@ -72,7 +72,7 @@ def load_policy(checkpoint_path: str | Path, device: str | torch.device = "cpu")
     try:
         cfg = from_dict(json.loads(state["config"]))
         alg = build_algorithm(cfg.algorithm, env_shapes(cfg.env), device)
-        alg.policy.load_state_dict(state["algorithm"]["model"])
+        alg.load_state_dict(state["algorithm"], load_optimizer=False)
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         raise EvaluationError(f"cannot rebuild the policy of '{path}': {exc}") from exc
     policy = alg.policy.eval()

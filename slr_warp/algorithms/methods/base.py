@@ -42,6 +42,9 @@ class LatentBlock(nn.Module):
         """Module mapping the flat history (B, H*O) to the deployed block (B, F)."""
         raise NotImplementedError
 
+    def finish(self) -> None:
+        """Build what the block builds after the policy's actor and critic (nothing by default)."""
+
     def inference_features(self, history: Tensor) -> Tensor:
         """Deployed block (B, F) from o^H (B, H, O) only."""
         return self.inference_head()(flatten_history(history))

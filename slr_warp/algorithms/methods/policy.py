@@ -1,4 +1,4 @@
-"""One actor-critic for every latent method: o_t plus a list of latent blocks.
+"""One actor-critic for every latent method (SLR included): o_t plus a list of latent blocks.
 
 Shapes: ``B`` batch, ``O`` observation size (45), ``H`` history length (10), ``A`` actions (12).
 
@@ -62,6 +62,23 @@ class LatentActorCritic(_GaussianActorCritic):
         act = network.activation
         self.actor = mlp(obs_dim + self.latent_dim, network.actor_hidden_dims, action_dim, act)
         self.critic = mlp(critic_dim, network.critic_hidden_dims, 1, act)
+        for block in self.blocks.values():
+            block.finish()
+
+    def named_parameters(self, prefix: str = "", recurse: bool = True, remove_duplicate: bool = True):
+        """The parameters in the order PPO's optimiser and gradient clip see them: the std, each
+        block's inference head, the actor, the critic, then the blocks' training-only modules
+        (SLR's transition model, ...): the deployed networks first, as they are built."""
+        heads = {id(p) for block in self.blocks.values() for p in block.inference_head().parameters()}
+        start = len(prefix) + 1 if prefix else 0
+
+        def rank(item) -> int:
+            name, param = item
+            if id(param) in heads:
+                return 1
+            return {"log_std": 0, "actor": 2, "critic": 3}.get(name[start:].split(".")[0], 4)
+
+        return iter(sorted(super().named_parameters(prefix, recurse, remove_duplicate), key=rank))
 
     @property
     def extra_fields(self) -> dict[str, tuple[int, ...]]:
@@ -91,12 +108,29 @@ class LatentActorCritic(_GaussianActorCritic):
         return torch.cat([b.inference_features(history) for b in self.blocks.values()], dim=-1)
 
     def act_inference(self, obs: Tensor, history: Tensor | None = None) -> Tensor:
-        """Deterministic action (B, A) from o_t (B, O) and o^H (B, H, O) only."""
-        return self.actor(torch.cat((obs, self.encode(history)), dim=-1))
+        """Deterministic action (B, A) from o_t (B, O) and o^H (B, H, O) only; like the training
+        path, the actor sends no gradient into the encoders."""
+        return self.actor(torch.cat((obs, self.encode(history).detach()), dim=-1))
 
-    def inference_encoder(self) -> ConcatEncoder:
-        """Flat history (B, H*O) -> deployed latent (B, L); shares this policy's modules."""
-        return ConcatEncoder([block.inference_head() for block in self.blocks.values()])
+    def inference_encoder(self) -> nn.Module:
+        """Flat history (B, H*O) -> deployed latent (B, L); shares this policy's modules (a
+        single block's own head, several blocks' heads concatenated)."""
+        heads = [block.inference_head() for block in self.blocks.values()]
+        return heads[0] if len(heads) == 1 else ConcatEncoder(heads)
+
+    def legacy_names(self, model_state: Mapping[str, Tensor]) -> dict[str, str]:
+        """Saved parameter name -> today's, for a state saved before SLR became a latent block
+        (``encoder.*``, ``transition.*``); empty when ``model_state`` has today's names."""
+        from slr_warp.algorithms.methods.self_learned import LEGACY_PREFIXES
+
+        if list(self.blocks) != ["slr"] or any(key.startswith("blocks.") for key in model_state):
+            return {}
+        renamed = {}
+        for key in model_state:
+            for old, new in LEGACY_PREFIXES.items():
+                if key.startswith(old):
+                    renamed[key] = new + key[len(old):]
+        return renamed
 
     def block_names(self) -> Sequence[str]:
         """Names of the latent blocks in actor-input order."""

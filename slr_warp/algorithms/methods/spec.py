@@ -10,8 +10,8 @@
 | slr_implicit | [o_t, sg(z), l] / [o_t, sg(z), phi(o^H)] | [o_t, z, l] | triplet, student, regulariser |
 | him | [o_t, sg(v~), sg(z_him)] | [o_t, v, e_t (, height scan)] | velocity MSE, swap |
 
-``ppo`` and ``slr`` keep their own classes (:mod:`slr_warp.algorithms.networks`); the others
-are :class:`~slr_warp.algorithms.methods.policy.LatentActorCritic` over latent blocks.
+``ppo`` is :class:`~slr_warp.algorithms.networks.ActorCritic`; every other method, SLR included,
+is a :class:`~slr_warp.algorithms.methods.policy.LatentActorCritic` over its latent blocks.
 """
 
 from __future__ import annotations
@@ -29,12 +29,13 @@ from slr_warp.algorithms.methods.him import HIMLoss, HybridInternalModel
 from slr_warp.algorithms.methods.implicit import ImplicitLatentLoss, PrivilegedLatent
 from slr_warp.algorithms.methods.policy import LatentActorCritic
 from slr_warp.algorithms.methods.self_learned import SelfLearnedLatent
-from slr_warp.algorithms.networks import ActorCritic, SLRActorCritic
+from slr_warp.algorithms.networks import ActorCritic
 from slr_warp.algorithms.ppo import Extension
 from slr_warp.algorithms.shapes import EnvShapes
 from slr_warp.algorithms.slr import SLRLoss
 
 BLOCKS: dict[str, tuple[str, ...]] = {
+    "slr": ("slr",),
     "implicit": ("implicit",),
     "explicit": ("explicit",),
     "slr_explicit": ("slr", "explicit"),
@@ -110,9 +111,6 @@ def build_method(cfg: AlgorithmConfig, shapes: EnvShapes) -> Method:
     obs_dim, action_dim, history_length = shapes.obs_dim, shapes.action_dim, shapes.history_length
     if cfg.method == "ppo":
         return Method(ActorCritic(obs_dim, action_dim, cfg.network), {}, MethodSpec("ppo", False))
-    if cfg.method == "slr":
-        policy = SLRActorCritic(obs_dim, action_dim, history_length, cfg.network)
-        return Method(policy, {"slr": SLRLoss(cfg.slr)}, MethodSpec("slr", True))
     if cfg.method not in BLOCKS:
         raise ValueError(f"unknown method {cfg.method!r}")
     blocks = {name: _block(name, cfg, shapes) for name in BLOCKS[cfg.method]}
