@@ -340,3 +340,35 @@ def test_one_minibatch_step_descends_the_loss_it_was_given():
         torch.testing.assert_close((p - p0)[big], -1e-5 * torch.sign(g[big]), rtol=2e-2, atol=0.0)
         moved += int(big.sum())
     assert moved > 100
+
+
+@pytest.mark.parametrize("method", ["him", "slr_explicit", "slr"])
+def test_optimiser_state_follows_its_parameters_by_name(method):
+    from torch import nn
+
+    torch.manual_seed(0)
+    ppo = build_algorithm(_cfg(method), SHAPES)
+    for p in ppo.policy.parameters():  # one Adam step on made-up gradients: every parameter gets moments
+        p.grad = torch.randn_like(p)
+    ppo.optimizer.step()
+    moments = {name: ppo.optimizer.state[p]["exp_avg"].clone() for name, p in ppo.policy.named_parameters()}
+    state = ppo.state_dict()
+    fresh = build_algorithm(_cfg(method), SHAPES)
+    fresh.load_state_dict(state)
+    for name, p in fresh.policy.named_parameters():
+        assert torch.equal(fresh.optimizer.state[p]["exp_avg"], moments[name]), name
+    # a state written before the names were saved numbers the parameters in the modules' own order
+    order = [name for name, _ in nn.Module.named_parameters(ppo.policy)]
+    groups = state["optimizer_parameters"]
+    index = {name: i for i, name in enumerate(n for g in groups for n in g)}
+    legacy_groups = [sorted(g, key=order.index) for g in groups]
+    flat = [n for g in legacy_groups for n in g]
+    legacy = dict(state)
+    del legacy["optimizer_parameters"]
+    legacy["optimizer"] = {**state["optimizer"],
+                           "state": {i: state["optimizer"]["state"][index[n]] for i, n in enumerate(flat)}}
+    again = build_algorithm(_cfg(method), SHAPES)
+    again.load_state_dict(legacy)
+    for name, p in again.policy.named_parameters():
+        assert torch.equal(again.optimizer.state[p]["exp_avg"], moments[name]), name
+

@@ -298,27 +298,52 @@ class PPO:
         means["lr"] = self.learning_rate
         return means
 
+    def _optimized_names(self) -> list[list[str]]:
+        """The names of each optimiser group's parameters, in the order its state numbers them
+        (policy parameters by name, others as ``extension.<k>``)."""
+        names = {id(p): n for n, p in self.policy.named_parameters()}
+        counter = iter(range(1 << 30))
+        return [[names.get(id(p)) or f"extension.{next(counter)}" for p in group["params"]]
+                for group in self.optimizer.param_groups]
+
     def state_dict(self) -> dict[str, Any]:
-        """Model, optimiser, learning rate and each extension's state."""
+        """Model, optimiser (with its parameters' names), learning rate and each extension's state."""
         return {
             "model": self.policy.state_dict(),
             "optimizer": self.optimizer.state_dict(),
+            "optimizer_parameters": self._optimized_names(),
             "learning_rate": self.learning_rate,
             "extensions": {name: ext.state_dict() for name, ext in self.extensions.items()},
         }
 
     def load_state_dict(self, state: Mapping[str, Any], load_optimizer: bool = True) -> None:
         """Inverse of :meth:`state_dict`; ``load_optimizer=False`` restores the model only. A
-        model saved under older parameter names (the policy's ``legacy_names``) is renamed; its
-        optimiser state, kept by parameter position, needs nothing: the order is the same."""
+        model saved under older parameter names (the policy's ``legacy_names``) is renamed, and
+        an optimiser state whose parameters came in another order follows them to their places."""
         renamed = self.policy.legacy_names(state["model"]) if hasattr(self.policy, "legacy_names") else {}
-        if renamed:
-            state = {**state, "model": {renamed.get(k, k): v for k, v in state["model"].items()}}
-        self.policy.load_state_dict(state["model"])
+        model = {renamed.get(k, k): v for k, v in state["model"].items()}
+        self.policy.load_state_dict(model)
         for name, ext in self.extensions.items():
             if name in state.get("extensions", {}):
                 ext.load_state_dict(state["extensions"][name])
         if load_optimizer:
-            self.optimizer.load_state_dict(state["optimizer"])
+            current = self._optimized_names()
+            # written before the names were saved: each group's policy parameters in the order of the saved model
+            position = {name: i for i, name in enumerate(model)}
+            saved = state.get("optimizer_parameters") or [
+                sorted(group, key=lambda n: position.get(n, len(position))) for group in current]
+            self.optimizer.load_state_dict(_reorder(state["optimizer"], saved, current))
             self._set_learning_rate(float(state["learning_rate"]))
 
+
+def _reorder(optimizer: Mapping[str, Any], saved: list[list[str]], current: list[list[str]]) -> dict[str, Any]:
+    """``optimizer`` (a state dict numbering its parameters in ``saved`` order, group by group)
+    numbered in ``current`` order instead."""
+    if [sorted(g) for g in saved] != [sorted(g) for g in current]:
+        raise ValueError("the checkpoint's optimiser holds other parameters than this policy's")
+    if saved == current:
+        return dict(optimizer)
+    flat_saved = [name for group in saved for name in group]
+    index = {name: i for i, name in enumerate(name for group in current for name in group)}
+    state = {index[flat_saved[i]]: value for i, value in optimizer["state"].items()}
+    return {**optimizer, "state": state}
