@@ -110,7 +110,7 @@ def test_update_changes_parameters_and_logs_finite(method):
     for name in ("actor.0.weight", "critic.0.weight", "log_std"):
         assert not torch.equal(before[name], after[name]), name
     if method == "slr":
-        for name in ("encoder.0.weight", "transition.0.weight"):
+        for name in ("blocks.slr.encoder.0.weight", "blocks.slr.transition.0.weight"):
             assert not torch.equal(before[name], after[name]), name
     assert 1e-5 <= logs["lr"] <= 1e-2
 
@@ -167,7 +167,7 @@ def test_state_round_trip_through_a_file(tmp_path):
     write_atomic(tmp_path / "model.pt", ppo.state_dict())
     torch.manual_seed(123)
     fresh = build_algorithm(_cfg(), SHAPES)
-    assert not torch.equal(fresh.policy.encoder[0].weight, ppo.policy.encoder[0].weight)
+    assert not torch.equal(fresh.policy.blocks["slr"].encoder[0].weight, ppo.policy.blocks["slr"].encoder[0].weight)
     fresh.load_state_dict(torch.load(tmp_path / "model.pt", weights_only=True))
     assert fresh.learning_rate == pytest.approx(3.3e-4)
     assert all(float(g["lr"]) == pytest.approx(3.3e-4) for g in fresh.optimizer.param_groups)
@@ -340,3 +340,35 @@ def test_one_minibatch_step_descends_the_loss_it_was_given():
         torch.testing.assert_close((p - p0)[big], -1e-5 * torch.sign(g[big]), rtol=2e-2, atol=0.0)
         moved += int(big.sum())
     assert moved > 100
+
+
+@pytest.mark.parametrize("method", ["him", "slr_explicit", "slr"])
+def test_optimiser_state_follows_its_parameters_by_name(method):
+    from torch import nn
+
+    torch.manual_seed(0)
+    ppo = build_algorithm(_cfg(method), SHAPES)
+    for p in ppo.policy.parameters():  # one Adam step on made-up gradients: every parameter gets moments
+        p.grad = torch.randn_like(p)
+    ppo.optimizer.step()
+    moments = {name: ppo.optimizer.state[p]["exp_avg"].clone() for name, p in ppo.policy.named_parameters()}
+    state = ppo.state_dict()
+    fresh = build_algorithm(_cfg(method), SHAPES)
+    fresh.load_state_dict(state)
+    for name, p in fresh.policy.named_parameters():
+        assert torch.equal(fresh.optimizer.state[p]["exp_avg"], moments[name]), name
+    # a state written before the names were saved numbers the parameters in the modules' own order
+    order = [name for name, _ in nn.Module.named_parameters(ppo.policy)]
+    groups = state["optimizer_parameters"]
+    index = {name: i for i, name in enumerate(n for g in groups for n in g)}
+    legacy_groups = [sorted(g, key=order.index) for g in groups]
+    flat = [n for g in legacy_groups for n in g]
+    legacy = dict(state)
+    del legacy["optimizer_parameters"]
+    legacy["optimizer"] = {**state["optimizer"],
+                           "state": {i: state["optimizer"]["state"][index[n]] for i, n in enumerate(flat)}}
+    again = build_algorithm(_cfg(method), SHAPES)
+    again.load_state_dict(legacy)
+    for name, p in again.policy.named_parameters():
+        assert torch.equal(again.optimizer.state[p]["exp_avg"], moments[name]), name
+
