@@ -128,3 +128,29 @@ def test_sim2sim_targets_match_the_env_with_the_released_control():
     same, inverted = targets_and_action(target, False, a1[0].numpy(), default, scale, 0.2, 100.0)
     np.testing.assert_array_equal(same, target)
     np.testing.assert_allclose(inverted, a2[0].numpy(), atol=1e-6)
+
+
+
+def test_a_robot_dropped_on_a_box_tread_rests_at_the_tread_height():
+    """Zero action (default pose under PD) for 1 s, landing included: on the 40 cm box platform of
+    a box staircase down the robot moves as on a ground plane 40 cm lower (box-sphere and
+    plane-sphere contacts are both exact), every foot touching, with the same height above the
+    ground in the height lookups."""
+    from slr_warp.evaluation.terrain_suite import TrackSpec, build_test_terrain
+    from slr_warp.evaluation.track_ground import TrackGround
+
+    suite = build_test_terrain([TrackSpec("box_stairs_down", height=0.2, step_count=2)])
+    platform = suite.boxes[0]
+    assert platform[2] + platform[5] == pytest.approx(0.4)  # the top of the box the spawn is on
+    cfg = evaluation_config(go2_env(num_envs=1), 1, seed=1, duration_s=5.0)
+    on_box, on_plane = Go2Env(cfg, device="cpu", terrain=TrackGround(suite)), Go2Env(cfg, device="cpu")
+    for env in (on_box, on_plane):
+        env.reset()
+        for _ in range(50):
+            _, _, done, _ = env.step(torch.zeros(1, 12))
+            assert not done.any()
+    z_box, z_plane = (wp.to_torch(env.base_pos)[0, 2].item() for env in (on_box, on_plane))
+    assert z_plane > 0.2  # standing, not lying
+    assert z_box - 0.4 == pytest.approx(z_plane, abs=1e-5)
+    assert on_box.contacts.foot_contact.numpy().tolist() == [[1, 1, 1, 1]]
+    assert on_box.kinematics.base_height.numpy()[0] == pytest.approx(z_plane, abs=1e-5)

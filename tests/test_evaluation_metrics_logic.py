@@ -117,11 +117,57 @@ def test_test_terrain_geometry():
         assert t.cell_origins[0, k, 2] == pytest.approx(at(k, track.spawn_x))
 
 
+def test_box_stairs_are_boxes_with_vertical_risers_where_the_spec_says():
+    h, w = 0.058, 2.0
+    specs = [TrackSpec("box_stairs_up", height=0.16, tread=0.29), TrackSpec("stairs_up", height=0.16, tread=0.29),
+             TrackSpec("box_stairs_down", height=0.16, tread=0.29), TrackSpec("box_step", height=0.2)]
+    suite = build_test_terrain(specs, horizontal_scale=h, track_width=w)
+    up, hf, down, step = suite.tracks
+    assert [t.label for t in suite.tracks] == ["box_stairs_up_16x29cm", "stairs_up_16x29cm", "box_stairs_down_16x29cm",
+                                               "box_step_20cm"]
+    width = round(w / h) * h  # 34 samples: 1.972 m
+    first = 2.465  # the run-up ends at sample round(2.5 / h) = 43; the riser lies half a sample before it
+    np.testing.assert_allclose(up.edges, first + 0.29 * np.arange(10), atol=1e-9)
+    np.testing.assert_allclose(down.edges, up.edges)
+    np.testing.assert_allclose(hf.edges, up.edges)
+    boxes = suite.boxes
+    assert boxes.shape == (10 + 10 + 1, 6)
+    x0, x1 = boxes[:, 0] - boxes[:, 3], boxes[:, 0] + boxes[:, 3]
+    bottom, top = boxes[:, 2] - boxes[:, 5], boxes[:, 2] + boxes[:, 5]
+    np.testing.assert_allclose(bottom, 0.0, atol=1e-6)  # every box stands on the flat heightfield
+    np.testing.assert_allclose(boxes[:, 4], 0.5 * width, atol=1e-6)
+    np.testing.assert_allclose(boxes[:, 1], np.repeat([0.5 * width, 2.5 * width, 3.5 * width], [10, 10, 1]), atol=1e-6)
+    # stairs up: tread k spans riser k to riser k + 1 at 16 (k + 1) cm; the top tread runs to the track's end
+    row_end = (suite.terrain.heights.shape[1] - 1 - 2 * round(1.0 / h)) * h
+    np.testing.assert_allclose(x0[:10], up.edges, atol=1e-5)
+    np.testing.assert_allclose(x1[:10], [*up.edges[1:], row_end], atol=1e-5)
+    np.testing.assert_allclose(top[:10], 0.16 * np.arange(1, 11), atol=1e-6)
+    assert x1[9] > up.x_target
+    # stairs down: the spawn platform (1.6 m, from the track's start) and 9 treads, each 16 cm lower
+    np.testing.assert_allclose(x0[10:20], [0.0, *down.edges[:-1]], atol=1e-5)
+    np.testing.assert_allclose(x1[10:20], down.edges, atol=1e-5)
+    np.testing.assert_allclose(top[10:20], 0.16 * np.arange(10, 0, -1), atol=1e-6)
+    assert x0[10] < down.spawn_x < x1[10]
+    # the step: one 20 cm box from its riser to the track's end
+    np.testing.assert_allclose([x0[20], x1[20], top[20]], [step.edges[0], row_end, 0.2], atol=1e-5)
+    # the walking surface (height lookups, spawn heights) is the heightfield track's profile ...
+    t = suite.terrain
+    rows = [int(round((track.y_center - t.origin_xy[1]) / h)) for track in suite.tracks]
+    np.testing.assert_array_equal(t.heights[rows[0]], t.heights[rows[1]])
+    assert t.cell_origins[0, 2, 2] == pytest.approx(1.6)
+    # ... but the colliding heightfield is flat under the box tracks and unchanged under the others
+    for k in (0, 2, 3):
+        assert np.abs(suite.collision_heights[rows[k]]).max() == 0.0
+    np.testing.assert_array_equal(suite.collision_heights[rows[1]], t.heights[rows[1]])
+    assert not build_test_terrain([TrackSpec("stairs_up", height=0.16)]).boxes.size
+
+
 def test_parse_track_and_segment():
     spec = parse_track("stairs_up:height=0.18,tread=0.3,step_count=6")
     assert (spec.kind, spec.height, spec.tread, spec.step_count) == ("stairs_up", 0.18, 0.3, 6)
     assert parse_track("flat").kind == "flat"
     assert parse_track("curb").label == "curb_15cm" and parse_track("slope_down").label == "slope_down_15deg"
+    assert parse_track("box_stairs_up").label == "box_stairs_up_16x29cm" and parse_track("box_step").label == "box_step_15cm"
     for bad in ("stairs:height=1", "step:heigth=0.1", "slope_up:slope_deg=80", "step:height"):
         with pytest.raises(ValueError):
             parse_track(bad)

@@ -26,12 +26,13 @@ __all__ = ["CommandSegment", "DEFAULT_SCRIPT", "parse_segment", "record_usd"]
 
 def _ground(spec: str, seed: int):
     """``terrain_from_spec``, plus ``"tests"``: the terrain-test tracks (robots spread over them)."""
-    from slr_warp.envs.terrain import HeightfieldTerrain, terrain_from_spec
+    from slr_warp.envs.terrain import terrain_from_spec
 
     if spec == "tests":
         from slr_warp.evaluation.terrain_suite import build_test_terrain, default_suite
+        from slr_warp.evaluation.track_ground import TrackGround
 
-        return HeightfieldTerrain(build_test_terrain(default_suite(), seed=seed).terrain, curriculum=False)
+        return TrackGround(build_test_terrain(default_suite(), seed=seed))
     return terrain_from_spec(spec, seed=seed)
 
 

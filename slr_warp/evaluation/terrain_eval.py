@@ -21,7 +21,7 @@ from slr_warp.evaluation.progress import progress
 from slr_warp.evaluation.reporting import rename_columns
 from slr_warp.evaluation.rollout import duration_steps, evaluation_config, straight_walk_config
 from slr_warp.evaluation.terrain_metrics import TrialTracker, highest_step, summarize_trials
-from slr_warp.evaluation.terrain_suite import TestTerrain, TrackSpec, build_test_terrain, default_suite
+from slr_warp.evaluation.terrain_suite import TRACK_KINDS, TestTerrain, TrackSpec, build_test_terrain, default_suite
 
 __all__ = ["TerrainProtocol", "evaluate_terrain", "run_trials", "terrain_table"]
 
@@ -61,14 +61,14 @@ def run_trials(actor: LoadedActor, suite: TestTerrain, protocol: TerrainProtocol
                device: str = "cpu") -> list[dict[str, Any]]:
     """Roll out ``protocol.trials`` envs per track of ``suite``; one outcome dict per track."""
     from slr_warp.envs.go2_env import Go2Env
-    from slr_warp.envs.terrain import HeightfieldTerrain
+    from slr_warp.evaluation.track_ground import TrackGround
 
     tracks = suite.tracks
     n = len(tracks) * protocol.trials
     cfg = evaluation_config(actor.env_cfg, n, seed=protocol.seed, duration_s=protocol.time_limit_s,
                             xy_offset=protocol.spawn_offset)
     cfg = straight_walk_config(cfg, protocol.speed)
-    env = Go2Env(cfg, device=device, terrain=HeightfieldTerrain(suite.terrain, curriculum=False))
+    env = Go2Env(cfg, device=device, terrain=TrackGround(suite))
     # envs fill the tracks (columns) in consecutive blocks of `trials`
     track_of_env = [i * len(tracks) // n for i in range(n)]
     geometry = torch.tensor([[tracks[k].spawn_x, tracks[k].x_target, tracks[k].y_center] for k in track_of_env],
@@ -123,7 +123,7 @@ def evaluate_terrain(path: str | Path, protocol: TerrainProtocol, specs: Sequenc
         "max_step_height_any_m": highest_step(heights, rates, 1e-9),
         "mean_success_rate": sum(t["success_rate"] for t in tracks) / len(tracks),
     }
-    for kind in ("stairs_up", "stairs_down", "slope_up", "slope_down", "curb", "rough"):
+    for kind in (k for k in TRACK_KINDS if k not in ("flat", "step")):
         chosen = [t for t in tracks if t["kind"] == kind]
         if chosen:
             summary[f"{kind}_success_rate"] = sum(t["success_rate"] for t in chosen) / len(chosen)

@@ -8,6 +8,13 @@ the feature. Heights are sampled every ``horizontal_scale`` metres (default 0.05
 so a 29 cm tread is exactly five samples); every feature position is snapped to the samples.
 On the heightfield a riser rises between two neighbouring samples, so its "edge" is reported at
 the midpoint between them.
+
+The ``box_*`` kinds (``box_stairs_up``, ``box_stairs_down``, ``box_step``) build the same profile
+as their heightfield kind from static boxes with vertical faces at those midpoints, standing on a
+flat heightfield section: the risers of legged_gym's triangle-mesh stairs, which a heightfield
+(piecewise linear between samples) cannot have. ``TestTerrain.terrain`` holds the surface as
+sampled heights for the env's height lookups; the solid ground is ``collision_heights`` plus
+``boxes`` (see :class:`slr_warp.evaluation.track_ground.TrackGround`).
 """
 
 from __future__ import annotations
@@ -21,10 +28,12 @@ import numpy as np
 from slr_warp.terrains.config import TERRAIN_TYPES
 from slr_warp.terrains.generator import Terrain
 
-TRACK_KINDS = ("flat", "stairs_up", "stairs_down", "step", "slope_up", "slope_down", "curb", "rough")
+BOX_KINDS = {"box_stairs_up": "stairs_up", "box_stairs_down": "stairs_down", "box_step": "step"}
+"""Box track kind -> the heightfield kind whose profile it builds from boxes."""
+TRACK_KINDS = ("flat", "stairs_up", "stairs_down", "step", "slope_up", "slope_down", "curb", "rough", *BOX_KINDS)
 
 __all__ = [
-    "KIND_DEFAULTS", "TRACK_KINDS", "Track", "TrackSpec", "TestTerrain", "build_test_terrain", "default_suite",
+    "BOX_KINDS", "KIND_DEFAULTS", "TRACK_KINDS", "Track", "TrackSpec", "TestTerrain", "build_test_terrain", "default_suite",
     "parse_track",
 ]
 
@@ -60,13 +69,18 @@ class TrackSpec:
             raise ValueError(f"track {self.kind}: slope_deg must lie in (0, 60), got {self.slope_deg}")
 
     @property
+    def shape(self) -> str:
+        """The heightfield kind whose profile the track has (``kind`` itself unless a box kind)."""
+        return BOX_KINDS.get(self.kind, self.kind)
+
+    @property
     def label(self) -> str:
         if self.name:
             return self.name
         cm = round(self.height * 100)
-        if self.kind in ("stairs_up", "stairs_down"):
+        if self.shape in ("stairs_up", "stairs_down"):
             return f"{self.kind}_{cm}x{round(self.tread * 100)}cm"
-        if self.kind in ("step", "curb"):
+        if self.shape in ("step", "curb"):
             return f"{self.kind}_{cm}cm"
         if self.kind in ("slope_up", "slope_down"):
             return f"{self.kind}_{self.slope_deg:g}deg"
@@ -93,16 +107,25 @@ class Track:
 
 @dataclass
 class TestTerrain:
-    """The grid of all tracks (a ``Terrain`` with 1 level x K columns) and the tracks."""
+    """The grid of all tracks (a ``Terrain`` with 1 level x K columns) and the tracks.
+
+    ``terrain.heights`` is the walking surface, box tops included (for height lookups);
+    the solid ground is the heightfield ``collision_heights`` (flat under box tracks) plus
+    ``boxes``."""
 
     terrain: Terrain
     tracks: list[Track]
     track_width: float
+    collision_heights: np.ndarray
+    """(ny, nx) float32 heights [m] of the colliding heightfield, laid out as ``terrain.heights``."""
+    boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, 6), np.float32))
+    """(B, 6) float32 static boxes in world coordinates [m]: centre (x, y, z), half extents (x, y, z)."""
 
 
 def default_suite() -> list[TrackSpec]:
     """Flat control; 16 x 29 cm stairs up and down; single steps 5-35 cm; 15 and 25 deg slopes
-    up, 25 deg down; a 15 cm curb; rough ground of +/-5 cm."""
+    up, 25 deg down; a 15 cm curb; rough ground of +/-5 cm; the 16 x 29 cm stairs and a 20 cm
+    step with vertical (box) risers."""
     steps = [TrackSpec("step", height=round(0.05 * k, 2)) for k in range(1, 8)]
     return [
         TrackSpec("flat"),
@@ -114,6 +137,9 @@ def default_suite() -> list[TrackSpec]:
         TrackSpec("slope_down", slope_deg=25.0),
         TrackSpec("curb", height=0.15, length=1.0),
         TrackSpec("rough", height=0.05, length=4.0),
+        TrackSpec("box_stairs_up", height=0.16, tread=0.29),
+        TrackSpec("box_stairs_down", height=0.16, tread=0.29),
+        TrackSpec("box_step", height=0.2),
     ]
 
 
@@ -121,6 +147,7 @@ KIND_DEFAULTS: dict[str, dict[str, float]] = {
     "stairs_up": {"height": 0.16}, "stairs_down": {"height": 0.16}, "step": {"height": 0.15},
     "curb": {"height": 0.15, "length": 1.0}, "slope_up": {"slope_deg": 15.0}, "slope_down": {"slope_deg": 15.0},
     "rough": {"height": 0.05, "length": 4.0},
+    "box_stairs_up": {"height": 0.16}, "box_stairs_down": {"height": 0.16}, "box_step": {"height": 0.15},
 }
 """Options :func:`parse_track` fills in when the text leaves them out."""
 
@@ -175,6 +202,8 @@ def build_test_terrain(specs: Sequence[TrackSpec], *, horizontal_scale: float = 
     ny = 2 * border_samples + width_samples * len(specs) + 1
     nx = 2 * border_samples + length_samples + 1
     heights = np.zeros((ny, nx), np.float64)
+    solid = np.zeros((ny, nx), np.float64)
+    boxes = []
     rng = np.random.default_rng(seed)
     width = width_samples * h
     origins = np.zeros((1, len(specs), 3), np.float32)
@@ -185,8 +214,13 @@ def build_test_terrain(specs: Sequence[TrackSpec], *, horizontal_scale: float = 
         block = np.repeat(row[None, :], width_samples + 1, axis=0)
         if spec.kind == "rough":
             block += _rough_patch(block.shape, h, start, int(round(spec.length / h)), spec.height, rng)
-        heights[y0: y0 + width_samples + 1, border_samples: border_samples + length_samples + 1] = block
+        columns = slice(border_samples, border_samples + length_samples + 1)
+        heights[y0: y0 + width_samples + 1, columns] = block
         y_center = (k + 0.5) * width
+        if spec.kind in BOX_KINDS:
+            boxes += _boxes(row, h, y_center, width)  # standing on the flat (zero) heightfield
+        else:
+            solid[y0: y0 + width_samples + 1, columns] = block
         spawn_ix = int(round(spawn_x / h))
         origins[0, k] = (spawn_ix * h, y_center, float(row[spawn_ix]))
         built.append(Track(spec, y_center, spawn_ix * h, end * h + landing, edges * h))
@@ -196,13 +230,27 @@ def build_test_terrain(specs: Sequence[TrackSpec], *, horizontal_scale: float = 
         cell_origins=origins, cell_levels=np.zeros((1, len(specs)), np.int32),
         cell_types=np.full((1, len(specs)), TERRAIN_TYPES.index("course"), np.int32),
     )
-    return TestTerrain(terrain, built, width)
+    return TestTerrain(terrain, built, width, solid.astype(np.float32), np.array(boxes, np.float32).reshape(-1, 6))
+
+
+def _boxes(row: np.ndarray, h: float, y_center: float, width: float) -> list[tuple[float, ...]]:
+    """One box per run of equal heights > 0 in the piecewise-constant ``row`` (sample i at x = i h):
+    from the midpoint before the run's first sample to the one after its last (clipped to the
+    row), from z = 0 to the run's height, ``width`` wide around ``y_center``."""
+    out = []
+    starts = np.flatnonzero(np.diff(row, prepend=np.nan) != 0.0)
+    for a, b in zip(starts, [*starts[1:], row.size]):
+        top = float(row[a])
+        if top > 0.0:
+            x0, x1 = max(0.0, (a - 0.5) * h), min((row.size - 1) * h, (b - 0.5) * h)
+            out.append((0.5 * (x0 + x1), y_center, 0.5 * top, 0.5 * (x1 - x0), 0.5 * width, 0.5 * top))
+    return out
 
 
 def _profile(spec: TrackSpec, h: float, start: int) -> tuple[np.ndarray, np.ndarray, int]:
     """Heights [m] at samples 0..end of the track, riser midpoints (in samples) and the sample
     index where the feature ends."""
-    kind = spec.kind
+    kind = spec.shape
     if kind in ("stairs_up", "stairs_down"):
         tread = max(1, int(round(spec.tread / h)))
         end = start + spec.step_count * tread
