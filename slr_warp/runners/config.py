@@ -26,14 +26,15 @@ from slr_warp.algorithms.shapes import EnvShapes
 from slr_warp.config_fields import checked, one_of, ranged, text
 from slr_warp.config_fields import config_problems as declared_problems
 from slr_warp.envs.config import EnvConfig, go2_env
-from slr_warp.envs.observations import OBS_DIM
-from slr_warp.envs.privileged import PRIVILEGED_DIM
-from slr_warp.kernels.terrain_height import SCAN_X, SCAN_Y
-from slr_warp.robots.go2 import JOINT_COUNT
 from slr_warp.terrains.config import spec_problem
 
 def env_shapes(env_cfg: EnvConfig) -> EnvShapes:
     """The sizes of the Go2Env that ``env_cfg`` builds (``EnvShapes.of`` that env), without building it."""
+    from slr_warp.envs.observations import OBS_DIM  # the env's modules load Warp: not on a config's import
+    from slr_warp.envs.privileged import PRIVILEGED_DIM
+    from slr_warp.kernels.terrain_height import SCAN_X, SCAN_Y
+    from slr_warp.robots.go2 import JOINT_COUNT
+
     scan = len(SCAN_X) * len(SCAN_Y) if env_cfg.height_scan else 0
     return EnvShapes(OBS_DIM, JOINT_COUNT, env_cfg.observations.history_length, PRIVILEGED_DIM, scan)
 
