@@ -78,5 +78,19 @@ def run_command(body: Callable[[StopSignal], int], prog: str) -> int:
             return body(stop)
         except KeyboardInterrupt:
             pass
+        except Exception as exc:  # a stop turned into another error on its way out (a C extension's import)
+            if stop.signum is None or not _interrupted(exc):
+                raise
     print(f"{prog}: stopped", file=sys.stderr)
     return stop.exit_code or 130
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised while a KeyboardInterrupt was on its way (its cause or context)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False

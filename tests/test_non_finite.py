@@ -117,7 +117,7 @@ def test_a_second_signal_stops_at_once_without_writing(tmp_path):
     ("algorithm.ppo.clip_param=-1", "algorithm.ppo.clip_param (the PPO clip) must be > 0"),
     ("algorithm.ppo.max_grad_norm=0", "algorithm.ppo.max_grad_norm (the gradient-norm clip"),
     ("env.observations.clip=-1", "env.observations.clip (the observation clip) must be > 0"),
-    ("env.rewards.tracking_sigma=0", "env.rewards.tracking_sigma (the tracking terms' shaping scale) must be > 0"),
+    ("env.rewards.tracking_sigma=0", "env.rewards.tracking_sigma (shaping scale sigma of both tracking terms [m^2/s^2 resp. rad^2/s^2]) must be > 0"),
 ])
 def test_values_that_would_spoil_a_run_are_refused_before_it_starts(tmp_path, capsys, setting, told):
     from slr_warp.cli.train import main as train_main

@@ -33,6 +33,25 @@ def test_train_stopped_while_it_starts_says_so_and_leaves_no_folder(tmp_path, ca
     assert not run.exists()
 
 
+def test_a_stop_that_a_c_extension_turns_into_another_error_is_a_stop(capsys):
+    from slr_warp.signals import run_command
+
+    def body(stop):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)  # arrives while an extension module initialises
+        except KeyboardInterrupt as exc:
+            raise ImportError("initialization failed") from exc  # what pybind11 makes of it
+        raise AssertionError("the signal did not stop the command")
+
+    def broken(stop):
+        raise ImportError("initialization failed")  # no stop came: an error stays an error
+
+    assert run_command(body, "slr-eval") == 130
+    assert capsys.readouterr().err.strip() == "slr-eval: stopped"
+    with pytest.raises(ImportError):
+        run_command(broken, "slr-eval")
+
+
 def test_compare_stopped_during_its_final_evaluation_writes_no_table(tmp_path, capsys, monkeypatch):
     import slr_warp.evaluation.velocity as velocity
     from slr_warp.cli.compare import main as compare_main

@@ -104,9 +104,9 @@ WEIGHT_KEYS = ("algorithm.method", "algorithm.network.", "env.observations.histo
 
 
 def starts_from_weights(checkpoint: dict[str, Any]) -> bool:
-    """True for a checkpoint that holds a policy but no run state to continue (no env state):
-    an imported policy. Training from it starts a new run at its weights."""
-    return "env" not in checkpoint
+    """True for a checkpoint that holds a policy at iteration 0 and no run state to continue (no
+    env state): an imported policy. Training from it starts a new run at its weights."""
+    return "env" not in checkpoint and checkpoint.get("iteration") == 0
 
 
 def check_compatible(checkpoint: dict[str, Any], cfg) -> None:
