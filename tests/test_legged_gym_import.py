@@ -24,6 +24,7 @@ from slr_warp.envs.go2_env import Go2Env
 from slr_warp.evaluation.loading import load_policy
 from slr_warp.legged_gym import SLR_GO2_RELEASED, LeggedGymImportError, import_legged_gym
 from slr_warp.runners import checkpoint as ckpt
+from slr_warp.runners.config import WEIGHTS_START_WARMUP
 
 SDK_ORDER = ["FR_hip_joint", "FR_thigh_joint", "FR_calf_joint", "FL_hip_joint", "FL_thigh_joint", "FL_calf_joint",
              "RR_hip_joint", "RR_thigh_joint", "RR_calf_joint", "RL_hip_joint", "RL_thigh_joint", "RL_calf_joint"]
@@ -142,12 +143,14 @@ def test_training_starts_from_the_imported_weights(imported, tmp_path, capsys):
     assert train_cli.main(base + flags + ["--log-dir", str(run)]) == 0
     saved = json.loads((run / "config.json").read_text())
     assert saved["runner"]["init_weights"] == str(imported.resolve())
+    assert saved["runner"]["critic_warmup_iterations"] == WEIGHTS_START_WARMUP  # a fresh critic warms up unasked
     state = ckpt.read(run / "model_1.pt")
     assert state["iteration"] == 1 and "env" in state
     base[base.index("--max-iterations") + 1] = "2"
     base[base.index("--resume") + 1] = str(run / "model_1.pt")
     assert train_cli.main(base + flags) == 0  # an ordinary resume of the new run keeps the record of its start
-    assert json.loads((run / "config.json").read_text())["runner"]["init_weights"] == str(imported.resolve())
+    resumed = json.loads((run / "config.json").read_text())["runner"]
+    assert resumed["init_weights"] == str(imported.resolve()) and resumed["critic_warmup_iterations"] == WEIGHTS_START_WARMUP
     start = ckpt.read(imported)["algorithm"]["model"]
     moved = max(float((state["algorithm"]["model"][k] - v).abs().max()) for k, v in start.items())
     assert 0.0 < moved < 0.5  # one update away from the imported weights, not from a fresh draw

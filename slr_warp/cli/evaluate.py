@@ -215,8 +215,7 @@ def _import(args: argparse.Namespace, staged) -> dict:
     ckpt.write_atomic(staged.path(args.out), payload)
     flags = json.loads(payload["imported"])["train_flags"]
     print(f"imported {args.policy} + {args.encoder} (convention {args.convention}) as an SLR checkpoint; "
-          f"train on from it with: python train_slr.py --resume {args.out} {flags} "
-          f"--set runner.critic_warmup_iterations=10")
+          f"train on from it with: python train_slr.py --resume {args.out} {flags}")
     return {"checkpoint": Path(args.out)}
 
 

@@ -113,12 +113,22 @@ def _train(args: argparse.Namespace, stop) -> int:
         except (KeyError, TypeError, ValueError):
             return _error(f"'{args.resume}' stores no iteration: it was not written by slr-warp's trainer")
     from_weights = resumed is not None and ckpt.starts_from_weights(resumed)
+    told = {item.split("=", 1)[0].strip() for text in args.overrides for item in text.split()}
     if from_weights:  # an imported policy: a new run that starts from its weights
         cfg.runner.init_weights = str(Path(args.resume).resolve())
-    elif resumed is not None:  # a resumed run keeps the record of where it started
+        if "runner.critic_warmup_iterations" not in told:
+            from slr_warp.runners.config import WEIGHTS_START_WARMUP
+
+            cfg.runner.critic_warmup_iterations = WEIGHTS_START_WARMUP
+            print(f"starting from the weights of {args.resume}: the fresh critic trains alone for the first "
+                  f"{WEIGHTS_START_WARMUP} iterations (--set runner.critic_warmup_iterations=0 trains all at once)")
+    elif resumed is not None:  # a resumed run keeps the record of where it started, and its warm-up
         import json
 
-        cfg.runner.init_weights = json.loads(resumed["config"]).get("runner", {}).get("init_weights") or None
+        saved_runner = json.loads(resumed["config"]).get("runner", {})
+        cfg.runner.init_weights = saved_runner.get("init_weights") or None
+        if "runner.critic_warmup_iterations" not in told:
+            cfg.runner.critic_warmup_iterations = int(saved_runner.get("critic_warmup_iterations", 0))
     if resumed is not None and not from_weights:
         log_dir = Path(args.log_dir) if args.log_dir else Path(args.resume).resolve().parent
     else:

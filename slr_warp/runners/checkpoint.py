@@ -91,7 +91,8 @@ def read(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]
 
 # Keys that may differ between a checkpoint's run and the run that resumes it.
 RESUMABLE_CHANGES = ("runner.max_iterations", "runner.save_interval", "runner.capture_policy", "runner.capture_update",
-                     "runner.random_episode_start", "runner.init_weights", "env.cuda_stream")
+                     "runner.random_episode_start", "runner.init_weights", "runner.critic_warmup_iterations",
+                     "env.cuda_stream")
 
 
 # What the weights of a policy were trained to read and write: a start from weights only (an imported

@@ -76,6 +76,12 @@ class RunnerConfig:
     critic_warmup_iterations: int = ranged(0, ">= 0")
 
 
+WEIGHTS_START_WARMUP = 10
+"""``runner.critic_warmup_iterations`` of a run started from imported weights unless set: enough
+for a fresh critic to fit the trained policy's returns (value loss 0.058 -> 0.006 in 9 iterations,
+docs/experiments/2026-12-22-fine-tune-authors-policy.md)."""
+
+
 @dataclass
 class TrainConfig:
     """Everything that defines a run. ``terrain`` is "plane" or a terrain spec (see --terrain)."""

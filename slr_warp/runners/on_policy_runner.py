@@ -223,10 +223,12 @@ class OnPolicyRunner:
         length = s.get("episode/length", float("nan"))
         level = s.get("terrain/mean_level")
         level_text = f" level {level:4.2f}" if level is not None else ""
+        surrogate = s.get("loss/surrogate", float("nan"))
+        policy_text = "critic warm-up" if s.get("train/critic_warmup") else f"surr {surrogate:+.4f}"
         self.console.print(
             f"[bold]it {self.iteration:>5}/{last}[/bold]  {s['perf/env_steps_per_s']:>9.0f} steps/s  "
             f"reward {reward:8.3f}  ep len {length:6.1f}{level_text}  "
-            f"value {s['loss/value']:.4f}  surr {s.get('loss/surrogate', float('nan')):+.4f}  "
+            f"value {s['loss/value']:.4f}  {policy_text}  "
             f"std {s['train/action_std']:.3f}  ETA {eta:6.0f} s",
             highlight=False,
         )
