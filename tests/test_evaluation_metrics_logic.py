@@ -309,11 +309,31 @@ def test_a_single_point_is_drawn_and_no_panel_overlaps_its_neighbour():
     lo, hi = axes[3].get_ylim()
     assert lo < 0.545 < hi and axes[3].get_xlim() == axes[0].get_xlim()  # one iteration axis for all
     assert "LVTE norm" in axes[3].get_ylabel()
+    _assert_no_overlap(figure, axes)
+    six = ("episode/reward", "episode/length", "terrain/mean_level", "train/learning_rate", "loss/kl",
+           "eval/quick_lvte_norm")  # two rows of three
+    long.series.update({"train/learning_rate": (steps, 1e-5 + 0 * steps), "loss/kl": (steps, 0.01 + 0 * steps)})
+    figure, _ = curves_figure([long, RunCurves("from scratch", None, dict(long.series))], six)
+    shown = [ax for ax in figure.axes if ax.get_visible() and ax.get_title()]
+    assert [ax.get_title() for ax in shown] == list(six)
+    assert [t.get_text() for t in figure.legends[0].get_texts()] == ["released (n=1)", "from scratch (n=1)"]
+    assert not any(ax.get_legend() for ax in shown)  # one legend for the figure, over no curve
+    from matplotlib.text import Text
+
+    title = [t for t in figure.findobj(Text) if t.get_text() == figure.get_suptitle()]
+    _assert_no_overlap(figure, shown + [figure.legends[0], *title])
+
+
+def _assert_no_overlap(figure, parts):
+    """No two of ``parts`` (panels with their tick and axis labels, legends) share a pixel."""
     figure.draw_without_rendering()  # lays the figure out
     renderer = figure.canvas.get_renderer()
-    boxes = [ax.get_tightbbox(renderer) for ax in axes]  # with tick labels and axis labels
-    for left, right in zip(boxes, boxes[1:]):
-        assert left.x1 <= right.x0, "a panel's labels run into the next panel"
+    boxes = [part.get_tightbbox(renderer) if hasattr(part, "get_tightbbox") else part.get_window_extent(renderer)
+             for part in parts]
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1:]:
+            apart = a.x1 <= b.x0 or b.x1 <= a.x0 or a.y1 <= b.y0 or b.y1 <= a.y0
+            assert apart, "a panel's labels run into another panel or the legend"
 
 
 def test_smooth_and_run_argument():

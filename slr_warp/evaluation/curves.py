@@ -130,6 +130,10 @@ def group_mean_std(runs: Sequence[RunCurves], tag: str,
     return steps, mean, std, count
 
 
+PANELS_PER_ROW = 4
+"""The most panels side by side in a row of the curves figure; more tags share out over rows."""
+
+
 def plot_curves(runs: Sequence[RunCurves], path: str | Path, tags: Sequence[str] = DEFAULT_TAGS,
                 window: int = 1, size_px: tuple[int, int] = (1400, 500)) -> dict[str, Any]:
     """Write :func:`curves_figure` as a PNG at ``path``; returns its summary."""
@@ -140,15 +144,22 @@ def plot_curves(runs: Sequence[RunCurves], path: str | Path, tags: Sequence[str]
 
 def curves_figure(runs: Sequence[RunCurves], tags: Sequence[str] = DEFAULT_TAGS, window: int = 1,
                   size_px: tuple[int, int] = (1400, 500)):
-    """(figure, summary): one panel per tag (a shared iteration axis), one line (mean) and band
-    (± std) per label, markers with error bars for series of FEW_POINTS or fewer; the summary is
-    JSON-ready: per label and tag, the run count and the final mean/std."""
+    """(figure, summary): one panel per tag (a shared iteration axis; at most PANELS_PER_ROW
+    panels a row, each row ``size_px[1]`` high), one line (mean) and band (± std) per label, markers with error
+    bars for series of FEW_POINTS or fewer, one legend for the figure; the summary is JSON-ready:
+    per label and tag, the run count and the final mean/std."""
     groups: dict[str, list[RunCurves]] = {}
     for run in runs:
         groups.setdefault(run.label, []).append(run)
-    figure = new_figure(*size_px)
+    rows = -(-len(tags) // PANELS_PER_ROW)
+    columns = -(-len(tags) // rows)  # six tags: two rows of three
+    figure = new_figure(size_px[0], size_px[1] * rows)
     figure.set_layout_engine("constrained")  # room for every panel's tick and axis labels
-    axes = figure.subplots(1, len(tags), squeeze=False, sharex=True)[0]
+    grid = figure.subplots(rows, columns, squeeze=False, sharex=True)
+    axes = list(grid.flat)
+    for spare in axes[len(tags):]:
+        spare.set_visible(False)
+    legend: dict[str, Any] = {}
     summary: dict[str, Any] = {}
     for ax, tag in zip(axes, tags):
         drawn = False
@@ -173,9 +184,14 @@ def curves_figure(runs: Sequence[RunCurves], tags: Sequence[str] = DEFAULT_TAGS,
         ax.set_ylabel(AXIS_LABELS.get(tag, tag))
         ax.set_title(tag)
         ax.grid(alpha=0.3)
+        ax.tick_params(axis="x", labelbottom=True)  # every row names its iterations
         if drawn:
-            ax.legend(fontsize="small")
+            handles, names = ax.get_legend_handles_labels()
+            legend.update((name, handle) for name, handle in zip(names, handles) if name not in legend)
         else:
             ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", va="center")
     figure.suptitle("training curves: mean ± std over runs")
+    if legend:  # below the panels, where it hides no curve
+        figure.legend(list(legend.values()), list(legend), loc="outside lower center", ncols=min(len(legend), 4),
+                      fontsize="small")
     return figure, summary
