@@ -145,9 +145,9 @@ def plot_curves(runs: Sequence[RunCurves], path: str | Path, tags: Sequence[str]
 def curves_figure(runs: Sequence[RunCurves], tags: Sequence[str] = DEFAULT_TAGS, window: int = 1,
                   size_px: tuple[int, int] = (1400, 500)):
     """(figure, summary): one panel per tag (a shared iteration axis; at most PANELS_PER_ROW
-    panels a row, each row ``size_px[1]`` high), one line (mean) and band (± std) per label, markers with error
-    bars for series of FEW_POINTS or fewer, one legend for the figure; the summary is JSON-ready:
-    per label and tag, the run count and the final mean/std."""
+    panels a row, each row ``size_px[1]`` high), one line (mean) and band (± std) per label,
+    markers with error bars for series of FEW_POINTS or fewer, one legend for the figure; the
+    summary is JSON-ready: per label and tag, the run count and the final mean/std."""
     groups: dict[str, list[RunCurves]] = {}
     for run in runs:
         groups.setdefault(run.label, []).append(run)

@@ -28,6 +28,7 @@ from slr_warp.config_fields import config_problems as declared_problems
 from slr_warp.envs.config import EnvConfig, go2_env
 from slr_warp.terrains.config import spec_problem
 
+
 def env_shapes(env_cfg: EnvConfig) -> EnvShapes:
     """The sizes of the Go2Env that ``env_cfg`` builds (``EnvShapes.of`` that env), without building it."""
     from slr_warp.envs.observations import OBS_DIM  # the env's modules load Warp: not on a config's import
@@ -78,7 +79,7 @@ class RunnerConfig:
 
 WEIGHTS_START_WARMUP = 10
 """``runner.critic_warmup_iterations`` of a run started from imported weights unless set: enough
-for a fresh critic to fit the trained policy's returns (value loss 0.058 -> 0.006 in 9 iterations,
+for a fresh critic to fit the trained policy's returns (value loss 0.035 -> 0.006 in 9 iterations,
 docs/experiments/2026-12-22-fine-tune-authors-policy.md)."""
 
 
