@@ -83,6 +83,23 @@ def test_terrain_and_benchmark_commands_stop_cleanly(tmp_path, capsys, monkeypat
     assert not (tmp_path / "b.json").exists()
 
 
+
+def test_precompile_stopped_in_its_warm_up_or_its_compilation_says_so(tmp_path, capsys, monkeypatch):
+    import slr_warp.tools.precompile as precompile
+
+    if 90 not in precompile.supported_archs():
+        pytest.skip("this Warp build has no NVRTC for sm_90")
+    cache = tmp_path / "cache"
+    argv = ["--arch", "90", "--terrain", "plane", "--num-envs", "2", "--cache-dir", str(cache)]
+    monkeypatch.setattr(precompile, "warm_up", _interrupt)
+    assert precompile.main(argv) == 130
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "slr-precompile: stopped"
+    monkeypatch.setattr(precompile, "warm_up", lambda *a, **k: None)
+    monkeypatch.setattr(precompile, "precompile", _interrupt)
+    assert precompile.main(argv) == 130
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1] == "slr-precompile: stopped" and "Traceback" not in err
+
 def _one_line(capsys):
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
