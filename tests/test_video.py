@@ -197,6 +197,34 @@ def test_the_ground_goes_on_where_the_test_tracks_end():
     assert_robot_on_ground(tile, "end of the tracks", ground_from=0.4)
 
 
+
+def test_box_tracks_are_drawn_as_the_boxes_the_robots_collide_with():
+    import mujoco
+
+    from slr_warp.evaluation.terrain_suite import TrackSpec, build_test_terrain
+    from slr_warp.evaluation.track_ground import TrackGround
+    from slr_warp.evaluation.video_scene import build_scene
+
+    # a 20 cm box step beside a 20 cm heightfield step: the box's riser is vertical at the edge, the
+    # heightfield's a slope over one 5 cm sample
+    test = build_test_terrain([TrackSpec("box_step", height=0.2), TrackSpec("step", height=0.2)])
+    model = build_scene(TrackGround(test), np.array([[3.0, 0.0]]), (64, 48))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+
+    def ground_height(x, y):  # a ray straight down; the robot stands at the origin, metres away
+        hit = np.zeros(1, np.int32)
+        return 2.0 - mujoco.mj_ray(model, data, np.array([x, y, 2.0]), np.array([0.0, 0.0, -1.0]), None, 1, -1, hit)
+
+    for track, vertical in zip(test.tracks, (True, False)):
+        edge = float(track.edges[0])
+        before, after = ground_height(edge - 0.01, track.y_center), ground_height(edge + 0.01, track.y_center)
+        if vertical:
+            assert abs(before) < 1e-6 and abs(after - 0.2) < 1e-6, (before, after)
+        else:  # 1 cm either side of the middle of a 20 cm rise over one 5 cm sample
+            assert 0.05 < before < 0.1 < after < 0.15, (before, after)
+        assert abs(ground_height(edge + 0.5, track.y_center) - 0.2) < 1e-6
+
 def test_the_caption_gives_the_command_and_the_measured_velocity():
     from slr_warp.evaluation.video_scene import caption_lines
 

@@ -23,14 +23,19 @@ class TrackGround(HeightfieldTerrain):
         super().__init__(suite.terrain, curriculum=False)
         self.suite = suite
 
+    def solid(self):
+        """What the robots collide with: the heightfield's ``Terrain`` (flat under the box tracks)
+        and the (B, 6) boxes, centre and half extents [m]."""
+        return dataclasses.replace(self.terrain, heights=self.suite.collision_heights), self.suite.boxes
+
     def add_to_builder(self, builder) -> None:
         """Add the heightfield and one box shape per row of ``suite.boxes`` (outside any world)."""
         import warp as wp
 
         from slr_warp.terrains.newton_terrain import add_terrain_heightfield
 
-        solid = dataclasses.replace(self.terrain, heights=self.suite.collision_heights)
+        solid, boxes = self.solid()
         add_terrain_heightfield(builder, solid)
-        for k, (x, y, z, hx, hy, hz) in enumerate(self.suite.boxes.tolist()):
+        for k, (x, y, z, hx, hy, hz) in enumerate(boxes.tolist()):
             builder.add_shape_box(-1, xform=wp.transform(wp.vec3(x, y, z), wp.quat_identity()),
                                   hx=hx, hy=hy, hz=hz, label=f"track_box_{k}")

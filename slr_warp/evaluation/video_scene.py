@@ -52,7 +52,7 @@ CAMERA_CLEARANCE_M = 0.3
 
 def build_scene(ground, around_xy: np.ndarray | None = None, size_px: tuple[int, int] = (640, 480)):
     """An ``mjModel`` of the Go2 with lights and the ground: a plane (``ground`` None) or the
-    heightfield of ``ground`` (a ``HeightfieldTerrain``), either reaching VIEW_M beyond
+    heightfield of ``ground`` (a ``HeightfieldTerrain``; a ``TrackGround``'s boxes too), either reaching VIEW_M beyond
     ``around_xy`` (P, 2), the world xy [m] the camera will look at (the origin, or the whole
     terrain, without); its offscreen buffer is ``size_px`` (width, height)."""
     import mujoco
@@ -93,7 +93,8 @@ def build_scene(ground, around_xy: np.ndarray | None = None, size_px: tuple[int,
     if ground is None:
         world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[*centre, 0.0], size=[*half, 0.25], **ground_geom)
         return _metric_sizes(spec.compile())
-    heights, origin, scale = _visible_heights(ground.terrain, around_xy)
+    solid, boxes = _solid_ground(ground)
+    heights, origin, scale = _visible_heights(solid, around_xy)
     ny, nx = heights.shape
     low = float(heights.min())
     world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[*centre, low - 0.01], size=[*half, 0.25], **ground_geom)
@@ -103,7 +104,18 @@ def build_scene(ground, around_xy: np.ndarray | None = None, size_px: tuple[int,
                     userdata=((heights - low) / span).ravel().tolist())
     world.add_geom(type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="terrain",
                    pos=[origin[0] + half_x, origin[1] + half_y, low], **ground_geom)
+    for k, (x, y, z, hx, hy, hz) in enumerate(boxes.tolist()):
+        world.add_geom(name=f"track_box_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[x, y, z], size=[hx, hy, hz],
+                       **ground_geom)
     return _metric_sizes(spec.compile())
+
+
+def _solid_ground(ground) -> tuple[object, np.ndarray]:
+    """The heightfield's ``Terrain`` and the (B, 6) boxes [m] of ``ground``: a ``TrackGround``'s box
+    tracks are boxes on a flat heightfield, as the robots collide with them."""
+    from slr_warp.evaluation.track_ground import TrackGround
+
+    return ground.solid() if isinstance(ground, TrackGround) else (ground.terrain, np.zeros((0, 6)))
 
 
 def _visible_heights(terrain, around_xy: np.ndarray | None) -> tuple[np.ndarray, tuple[float, float], float]:
