@@ -286,3 +286,21 @@ def test_a_campaign_written_before_lvte_was_labelled_reads_with_the_labels(tmp_p
                                     "fall_rate": 0.0, "seconds": 1.0}
     report = markdown(summarize(again, "CPU", None))
     assert "| 2 | 0.500 | 0.250 | 0.660 | 0.300 | 0.330 | 0.000 |" in report
+
+
+def test_a_final_evaluation_without_a_valid_sample_in_a_range_still_summarises(tmp_path):
+    import json
+
+    from slr_warp.campaign.summary import markdown, summarize
+
+    state = CampaignState.open(RunDir(tmp_path / "c"), smoke())
+    state.run_dir.results.mkdir(parents=True, exist_ok=True)
+    # [-1, 1] from before LVTE was labelled (lvte_mean: the norm); [-2, 2] had no valid sample (NaN -> null)
+    (state.run_dir.results / "velocity.json").write_text(json.dumps({"results": {
+        "[-1, 1]": {"lvte_mean": 0.4, "avte_mean": 0.3}, "[-2, 2]": {"lvte_norm_mean": None, "avte_mean": None}}}))
+    state.record_step("velocity", "done", 1.0, iteration=5)
+    velocity = summarize(state, "CPU", None)["velocity"]
+    assert (velocity["1"]["lvte_norm"], velocity["1"]["lvte_per_component"], velocity["1"]["avte"]) == (0.4, 0.2, 0.3)
+    assert velocity["2"]["lvte_norm"] is None and velocity["2"]["lvte_per_component"] is None
+    report = markdown(summarize(state, "CPU", None))
+    assert "| [-1, 1] | 0.400 | 0.200 |" in report and "| [-2, 2] | - | - |" in report

@@ -80,8 +80,9 @@ def summarize(state: CampaignState, card: str, commit: str | None) -> dict[str, 
         for limit in plan.final_eval_ranges:
             metrics = report["results"].get(f"[-{limit:g}, {limit:g}]")
             if metrics:
+                norm = metrics["lvte_norm_mean"]  # None where the range had no valid sample
                 velocity[f"{limit:g}"] = {
-                    "lvte_norm": metrics["lvte_norm_mean"], "lvte_per_component": metrics["lvte_norm_mean"] / 2.0,
+                    "lvte_norm": norm, "lvte_per_component": None if norm is None else norm / 2.0,
                     "avte": metrics["avte_mean"], "standing_lvte_norm": metrics.get("standing_lvte_norm"),
                     "standing_avte": metrics.get("standing_avte"), "fall_rate": metrics.get("fall_rate"),
                     "iteration": final["iteration"], "source": "final evaluation",
