@@ -50,6 +50,13 @@ def test_plans_round_trip_and_are_checked():
                         (smoke, ["--set", "algorithm.ppo.num_steps_per_env=8"])):
         saved = {k: v for k, v in json.loads(json.dumps(dataclasses.asdict(make()))).items() if k != "train_options"}
         assert plan_from_dict({**saved, "train_args": flags}) == make()
+    # every build_config setting a plan does not fix itself is an option: the network sizes too
+    released_arch = dataclasses.replace(smoke(), train_options={"arch": "released"})
+    assert plan_problems(released_arch) == []
+    assert released_arch.train_config().algorithm.network.encoder_hidden_dims == (256, 128, 64)
+    assert released_arch.train_command("cpu")[:2] == ["--arch", "released"]
+    unknown = dataclasses.replace(smoke(), train_options={"learning_rate": 1e-3})
+    assert "unknown options learning_rate" in plan_problems(unknown)[0]
     wrong = plan_from_dict({**json.loads(json.dumps(dataclasses.asdict(smoke()))), "iterations": "many"})
     assert plan_problems(wrong) == ["iterations must be a whole number, got 'many'"]
 

@@ -8,19 +8,21 @@ saved in the campaign's folder on its first call; later calls continue that plan
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import typing
 from dataclasses import dataclass
 from typing import Any
 
 from slr_warp.config_fields import checked, config_problems, one_of, ranged, text
-from slr_warp.runners.config import ALGORITHMS, TrainConfig
+from slr_warp.runners.config import ALGORITHMS, TrainConfig, build_config
 from slr_warp.tools.bench import CAPTURED
 
 __all__ = ["PLANS", "Plan", "plan_from_dict", "plan_problems"]
 
-TRAIN_OPTIONS = ("randomization", "control", "termination", "spawn", "kp", "kd", "non_colliding", "overrides",
-                 "capture_policy", "capture_update")
-"""The keyword arguments of :func:`~slr_warp.runners.config.build_config` a plan may set."""
+TRAIN_OPTIONS = tuple(name for name in inspect.signature(build_config).parameters
+                      if name not in ("algo", "num_envs", "seed", "terrain", "max_iterations", "save_interval"))
+"""The keyword arguments of :func:`~slr_warp.runners.config.build_config` a plan may set (the
+others are the plan's own fields)."""
 
 
 def _options_problem(options: dict) -> str | None:
@@ -131,8 +133,6 @@ class Plan:
 
     def train_config(self) -> TrainConfig:
         """The training run's configuration (raises ``ConfigError`` when it cannot run)."""
-        from slr_warp.runners.config import build_config
-
         return build_config(self.algo, num_envs=self.num_envs, seed=self.seed, terrain=self.terrain,
                             max_iterations=self.iterations, save_interval=self.save_interval, **self.train_options)
 
