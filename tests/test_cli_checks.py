@@ -288,7 +288,7 @@ def test_evaluation_loops_draw_progress_only_when_a_command_asks():
     assert "velocity tracking" in out.getvalue()
 
 
-def test_a_video_larger_than_its_framebuffer_is_refused_first(tmp_path, capsys):
+def test_a_video_larger_than_4k_is_refused_first(tmp_path, capsys):
     policy = tmp_path / "model_1.pt"
     zipfile.ZipFile(policy, "w").close()
     assert eval_main(["video", str(policy), "--width", "4000", "--out", str(tmp_path / "w.mp4")]) == 2

@@ -45,7 +45,7 @@ def test_the_bounds_are_where_the_declaration_puts_them():
         ranged(1.0, "between 0 and 1")
 
 
-# the values the reliability review found accepted: each is refused with one line, exit 2, before work
+# values that were once accepted and make no sense: each is refused with one line, exit 2, before work
 NONSENSE = [
     (["--set", "env.termination.max_tilt_rad=6.2"], "env.termination.max_tilt_rad"),
     (["--set", "env.termination.max_tilt_rad=-1"], "env.termination.max_tilt_rad"),

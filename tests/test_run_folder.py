@@ -73,6 +73,16 @@ def test_resume_into_a_folder_of_another_run_is_refused(run, tmp_path, capsys, n
     assert "belongs to another run than theirs.pt (env.rewards.tracking_sigma" in capsys.readouterr().err
 
 
+
+def test_a_checkpoint_without_an_iteration_is_refused_with_what_to_resume_instead(run, tmp_path, capsys, no_env):
+    state = ckpt.read(run / "model_1.pt")
+    state["iteration"] = "one"  # written by another program that reused the layout
+    ckpt.write_atomic(tmp_path / "other.pt", state)
+    assert train_main([*FLAGS, "--resume", str(tmp_path / "other.pt"), "--max-iterations", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "stores no iteration" in err and "resume from a model_N.pt of a run folder" in err
+    assert len(err.strip().splitlines()) == 1
+
 def test_a_new_run_is_refused_a_folder_holding_a_run_even_without_checkpoints(tmp_path, capsys, no_env):
     folder = tmp_path / "stopped_early"
     folder.mkdir()

@@ -86,7 +86,7 @@ def sample_negative_indices(
 class SLRLoss:
     """Triplet-loss extension for :class:`~slr_warp.algorithms.ppo.PPO`.
 
-    ``model`` (default: the policy passed to :meth:`loss`) must provide
+    ``model`` (default: the ``"slr"`` block of the policy passed to :meth:`loss`) must provide
     ``encode(history) -> (B, Z)`` and ``predict_next_latent(latent, actions) -> (B, Z)``
     (SLR's latent block, :class:`~slr_warp.algorithms.methods.self_learned.SelfLearnedLatent`,
     of the SLR policy or of a combined method); the batch

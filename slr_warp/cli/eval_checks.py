@@ -18,8 +18,8 @@ NUMBER_RULES = {
     "height": ">=16", "fps": ">=1", "action_std": ">0",
 }
 VIDEO_TILE_MAX = (3840, 2160)
-"""The largest picture of one robot [px]: the offscreen framebuffer the video's MuJoCo model asks
-for (``evaluation/video.py``); a larger one cannot be rendered."""
+"""The largest picture of one robot [px], 4K UHD: the video holds every frame in memory until it is
+written (``evaluation/video.py``), 24.9 MB a 4K frame, 7.5 GB for the default script's 12 s at 25 fps."""
 
 
 def out_dir(args: argparse.Namespace, source: str, default: str = "eval") -> Path:
@@ -218,8 +218,8 @@ def _track_problems(args: argparse.Namespace) -> list[str]:
 
 
 def _video_problems(args: argparse.Namespace) -> list[str]:
-    problems = [f"--{flag} {value} is larger than the {limit} px a robot's picture can have (the offscreen "
-                f"framebuffer is {VIDEO_TILE_MAX[0]} x {VIDEO_TILE_MAX[1]} px): lower --{flag}"
+    problems = [f"--{flag} {value} is larger than the {limit} px a robot's picture can have (4K UHD, "
+                f"{VIDEO_TILE_MAX[0]} x {VIDEO_TILE_MAX[1]} px: every frame is held in memory): lower --{flag}"
                 for flag, value, limit in (("width", args.width, VIDEO_TILE_MAX[0]), ("height", args.height, VIDEO_TILE_MAX[1]))
                 if value > limit]
     return (problems + _rollout_problems(args, (".mp4", ".gif"), "the video is written as .mp4 or .gif",

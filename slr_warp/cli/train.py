@@ -111,7 +111,8 @@ def _train(args: argparse.Namespace, stop) -> int:
         except ckpt.CheckpointError as exc:
             return _error(str(exc))
         except (KeyError, TypeError, ValueError):
-            return _error(f"'{args.resume}' stores no iteration: it was not written by slr-warp's trainer")
+            return _error(f"'{args.resume}' stores no iteration: it was not written by slr-warp's trainer; resume "
+                          "from a model_N.pt of a run folder, or import a policy with slr-eval import")
     from_weights = resumed is not None and ckpt.starts_from_weights(resumed)
     told = {item.split("=", 1)[0].strip() for text in args.overrides for item in text.split()}
     if from_weights:  # an imported policy: a new run that starts from its weights

@@ -78,17 +78,17 @@ def _main(argv: list[str] | None) -> int:
     from slr_warp.envs.device import DeviceError, resolve_device
     from slr_warp.envs.terrain import TerrainSpecError, terrain_from_spec
 
+    from slr_warp.runners.config import train_config
+    from slr_warp.runners.memory import memory_problem
+
     try:
         device = resolve_device(args.device)
+        if problem := memory_problem(train_config(args.algo, num_envs=max(args.num_envs)), device):
+            p.error(problem)
         for terrain in args.terrain:
             terrain_from_spec(terrain)  # an unknown name or unreadable scene fails here, not after a size
     except (DeviceError, TerrainSpecError) as exc:
         p.error(str(exc))
-    from slr_warp.runners.config import train_config
-    from slr_warp.runners.memory import memory_problem
-
-    if problem := memory_problem(train_config(args.algo, num_envs=max(args.num_envs)), device):
-        p.error(problem)
     from slr_warp.tools.throughput import EnvVariant, bench_one, device_name
     args.variant = EnvVariant(tuple(args.non_colliding), args.foot_contact, args.cuda_stream)
     results = {"device": device_name(device), "date": time.strftime("%Y-%m-%d"), "command": " ".join(sys.argv), "runs": []}
