@@ -140,9 +140,12 @@ def test_every_command_that_builds_envs_checks_the_memory_first(checkpoint, tmp_
     assert not any((tmp_path / d).exists() for d in ("v", "cmp", "r"))
 
 
-def test_the_estimate_counts_by_hand(monkeypatch):
+def test_the_estimate_counts_the_networks_as_by_hand_and_the_storage_as_built(monkeypatch):
+    import torch
+
+    from slr_warp.algorithms.factory import build_storage
     from slr_warp.runners import memory
-    from slr_warp.runners.config import train_config
+    from slr_warp.runners.config import env_shapes, train_config
 
     cfg = train_config("ppo", num_envs=10)
     cfg.env.observations.history_length = 4
@@ -153,7 +156,9 @@ def test_the_estimate_counts_by_hand(monkeypatch):
     assert not uses_history and extras == 0
     parts = memory.memory_estimate(cfg)
     assert parts["networks"] == 4 * params * 4  # weights, gradients, Adam's two moments
-    assert parts["rollout storage"] == 4 * 24 * 10 * (45 + 3 * 12 + 7)  # no history stored for ppo
+    storage = build_storage(cfg.algorithm, 10, env_shapes(cfg.env))  # no history stored for ppo
+    assert parts["rollout storage"] == sum(t.numel() * t.element_size() for t in vars(storage).values()
+                                           if isinstance(t, torch.Tensor))
     assert parts["simulation"] == 10 * (32 * 1024 + 4 * 4 * 45)
     slr = train_config("slr", num_envs=10)
     kept = 2 * 10 * 45  # o^H and the next step's o^H
