@@ -52,9 +52,9 @@ CAMERA_CLEARANCE_M = 0.3
 
 def build_scene(ground, around_xy: np.ndarray | None = None, size_px: tuple[int, int] = (640, 480)):
     """An ``mjModel`` of the Go2 with lights and the ground: a plane (``ground`` None) or the
-    heightfield of ``ground`` (a ``HeightfieldTerrain``; a ``TrackGround``'s boxes too), either reaching VIEW_M beyond
-    ``around_xy`` (P, 2), the world xy [m] the camera will look at (the origin, or the whole
-    terrain, without); its offscreen buffer is ``size_px`` (width, height)."""
+    heightfield of ``ground`` (a ``HeightfieldTerrain``; a ``TrackGround``'s boxes too), either
+    reaching VIEW_M beyond ``around_xy`` (P, 2), the world xy [m] the camera will look at (the
+    origin, or the whole terrain, without); its offscreen buffer is ``size_px`` (width, height)."""
     import mujoco
 
     from slr_warp.paths import GO2_MJCF

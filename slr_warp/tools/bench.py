@@ -77,7 +77,6 @@ def _main(argv: list[str] | None) -> int:
     # torch, Warp and the simulator load only once the command line is known to be good
     from slr_warp.envs.device import DeviceError, resolve_device
     from slr_warp.envs.terrain import TerrainSpecError, terrain_from_spec
-
     from slr_warp.runners.config import train_config
     from slr_warp.runners.memory import memory_problem
 
