@@ -120,13 +120,6 @@ class ConfigError(ValueError):
     """Settings that give no runnable configuration (one line, naming what to change)."""
 
 
-FLAG_NAMES = {"algo": "--algo", "seed": "--seed", "env.seed": "--seed", "terrain": "--terrain",
-              "env.num_envs": "--num-envs", "env.kp": "--kp", "env.kd": "--kd",
-              "env.non_colliding_geoms": "--non-colliding", "runner.max_iterations": "--max-iterations",
-              "runner.save_interval": "--save-interval"}
-"""Keys set by :func:`build_config`'s own arguments, named in messages as ``train_slr.py``'s flags."""
-
-
 def build_config(algo: str = "slr", *, num_envs: int = 4096, seed: int = 1, terrain: str = "rough",
                  randomization: str = "paper", control: str = "paper", termination: str = "paper",
                  spawn: str = "paper", arch: str | None = None, kp: float | None = None, kd: float | None = None,
@@ -143,7 +136,7 @@ def build_config(algo: str = "slr", *, num_envs: int = 4096, seed: int = 1, terr
     from slr_warp.algorithms.config import ARCHITECTURE_FIELDS, ARCHITECTURES
     from slr_warp.envs.config import CONTROLS, RANDOMIZATIONS, SPAWNS, TERMINATIONS
     from slr_warp.robots.go2 import leg_geoms
-    from slr_warp.runners.overrides import OverrideError, apply_overrides
+    from slr_warp.runners.overrides import FLAG_KEYS, OverrideError, apply_overrides
 
     for flag, name, presets in (("--algo", algo, ALGORITHMS), ("--randomization", randomization, RANDOMIZATIONS),
                                 ("--control", control, CONTROLS), ("--termination", termination, TERMINATIONS),
@@ -170,7 +163,7 @@ def build_config(algo: str = "slr", *, num_envs: int = 4096, seed: int = 1, terr
     cfg.runner.max_iterations = cfg.runner.max_iterations if max_iterations is None else max_iterations
     cfg.runner.save_interval = cfg.runner.save_interval if save_interval is None else save_interval
     cfg.runner.capture_policy, cfg.runner.capture_update = capture_policy, capture_update
-    problems = config_problems(cfg, FLAG_NAMES)
+    problems = config_problems(cfg, FLAG_KEYS)
     if problems:
         raise ConfigError(problems[0])
     cfg.env.non_colliding_geoms = leg_geoms(cfg.env.non_colliding_geoms)  # saved as geom names

@@ -19,7 +19,6 @@ import typing
 from collections.abc import Sequence
 from typing import Any
 
-# Keys set by flags of their own (or derived from them): --set would fight the flag.
 FLAG_KEYS = {
     "algo": "--algo",
     "algorithm.method": "--algo",
@@ -27,14 +26,18 @@ FLAG_KEYS = {
     "env.seed": "--seed",
     "terrain": "--terrain",
     "env.num_envs": "--num-envs",
-    "env.kp": "--kp (or --control)",
-    "env.kd": "--kd (or --control)",
+    "env.kp": "--kp",
+    "env.kd": "--kd",
     "env.non_colliding_geoms": "--non-colliding",
     "runner.max_iterations": "--max-iterations",
     "runner.save_interval": "--save-interval",
     "runner.capture_policy": "--capture-policy",
     "runner.capture_update": "--capture-update",
 }
+"""Keys set by flags of their own (or derived from them) -> the flag: ``--set`` would fight the
+flag, and messages about these keys name the flag."""
+ALSO_SET_BY = {"env.kp": "--control", "env.kd": "--control"}
+"""Keys that a preset flag sets too."""
 
 TRUE, FALSE = ("true", "1", "yes", "on"), ("false", "0", "no", "off")
 
@@ -134,7 +137,8 @@ def apply_overrides(cfg: Any, items: Sequence[str]) -> dict[str, Any]:
         if not sep or not key:
             raise OverrideError(f"--set '{item}': write KEY=VALUE, e.g. env.randomization.restitution=false")
         if key in FLAG_KEYS:
-            raise OverrideError(f"--set {key}: use {FLAG_KEYS[key]} for this key")
+            also = f" (or {ALSO_SET_BY[key]})" if key in ALSO_SET_BY else ""
+            raise OverrideError(f"--set {key}: use {FLAG_KEYS[key]}{also} for this key")
         if key in done:
             raise OverrideError(f"--set {key}: given twice")
         section, current = None, cfg
