@@ -161,21 +161,16 @@ def _train(args: argparse.Namespace, stop) -> int:
 
 def _claim(log_dir: Path, args, resumed, cfg):
     """(the lock of ``log_dir``, or None; why the run may not write there, or None)."""
-    from slr_warp.runners.run_folder import FolderInUse, RunLock, held_run, resume_problem
+    from slr_warp.runners.run_folder import FolderInUse, RunLock, new_run_problem, resume_problem
 
     lock = RunLock(log_dir, f"--log-dir {log_dir}")
     try:
         lock.acquire()
     except FolderInUse as exc:
         return None, str(exc)
-    if resumed is not None:
-        problem = resume_problem(Path(args.resume), int(resumed["iteration"]), resumed["config"], log_dir, cfg)
-    elif held := held_run(log_dir):
-        problem = (f"--log-dir {log_dir} already holds a run ({', '.join(held[:2])}{', ...' if len(held) > 2 else ''}): "
-                   f"pass --resume {log_dir}/model_N.pt to continue it, or another --log-dir for a new run")
-    else:
-        problem = None
-    return lock, problem
+    if resumed is None:
+        return lock, new_run_problem(log_dir)
+    return lock, resume_problem(Path(args.resume), int(resumed["iteration"]), resumed["config"], log_dir, cfg)
 
 
 def _run(args, cfg, device: str, log_dir: Path, resumed, distributed, stop) -> int:

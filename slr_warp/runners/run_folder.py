@@ -19,7 +19,7 @@ from pathlib import Path
 
 from slr_warp.runners.checkpoint import checkpoints_by_iteration
 
-__all__ = ["LOCK_NAME", "FolderInUse", "RunLock", "held_run", "resume_problem"]
+__all__ = ["LOCK_NAME", "FolderInUse", "RunLock", "held_run", "new_run_problem", "resume_problem"]
 
 LOCK_NAME = ".lock"
 
@@ -90,6 +90,20 @@ def held_run(folder: str | Path) -> list[str]:
     return names + [path.name for path in checkpoints_by_iteration(folder).values()]
 
 
+def _listed(names: list[str]) -> str:
+    """The first two of a held run's files, for a message."""
+    return ", ".join(names[:2]) + (", ..." if len(names) > 2 else "")
+
+
+def new_run_problem(log_dir: Path) -> str | None:
+    """Why a new run may not be written into ``log_dir`` (it holds a run already), or None."""
+    held = held_run(log_dir)
+    if not held:
+        return None
+    return (f"--log-dir {log_dir} already holds a run ({_listed(held)}): pass --resume {log_dir}/model_N.pt to "
+            "continue it, or another --log-dir for a new run")
+
+
 def resume_problem(checkpoint: Path, iteration: int, saved_config: str, log_dir: Path, config) -> str | None:
     """Why resuming ``checkpoint`` (which stores ``iteration`` and ``saved_config``, its run's
     config JSON) into ``log_dir`` would overwrite or mix another run's files, or None.
@@ -102,7 +116,7 @@ def resume_problem(checkpoint: Path, iteration: int, saved_config: str, log_dir:
     own = log_dir.resolve() == checkpoint.resolve().parent
     held = held_run(log_dir)
     if not own and held:
-        return (f"--log-dir {log_dir} holds another run ({', '.join(held[:2])}{', ...' if len(held) > 2 else ''}): "
+        return (f"--log-dir {log_dir} holds another run ({_listed(held)}): "
                 f"resuming {checkpoint} there would mix the two runs' files; pass a new --log-dir")
     folder_config = log_dir / "config.json"
     if folder_config.is_file():
