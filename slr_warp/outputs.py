@@ -24,7 +24,8 @@ import threading
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
-__all__ = ["LEDGER", "Staged", "overwrite_problems", "record_written", "replace_atomically", "write_text_atomic"]
+__all__ = ["LEDGER", "Staged", "empty_folders_removed", "overwrite_problems", "record_written", "replace_atomically",
+           "write_text_atomic"]
 
 LEDGER = ".slr_outputs.json"
 
@@ -103,6 +104,21 @@ def overwrite_problems(files: Mapping[str | Path, str]) -> list[str]:
                 problems.append(f"'{path}' exists and is {by}: {writer} replaces only files it wrote itself; "
                                 "give the output another name or folder")
     return problems
+
+
+@contextlib.contextmanager
+def empty_folders_removed(folder: str | Path):
+    """Inside, ``folder`` and its missing parents may be made; on the way out, however the block
+    ends, those of them that stayed empty are removed (a command refused or stopped before it
+    wrote anything leaves no folder)."""
+    folder = Path(folder)
+    made = [p for p in (folder, *folder.parents) if not p.exists()]  # deepest first
+    try:
+        yield
+    finally:
+        for path in made:
+            if path.is_dir() and not any(path.iterdir()):
+                path.rmdir()
 
 
 @contextlib.contextmanager

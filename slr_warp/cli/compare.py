@@ -235,22 +235,19 @@ def _main(args, stop) -> int:
         return 2
     from slr_warp.envs.device import hide_warp_messages
     from slr_warp.envs.factory import TerrainSpecError
-    from slr_warp.outputs import Staged
+    from slr_warp.outputs import Staged, empty_folders_removed
     from slr_warp.runners.run_folder import FolderInUse, RunLock
 
     hide_warp_messages()
     out = Path(args.out)
-    made = [p for p in (out, *out.parents) if not p.exists()]  # deepest first
-    try:
-        with RunLock(out, f"--out {out}"), Staged({out / name: "slr-compare" for name in OUTPUTS}) as staged:
+    try:  # a comparison stopped or refused before its first run leaves no folder
+        with (empty_folders_removed(out), RunLock(out, f"--out {out}"),
+              Staged({out / name: "slr-compare" for name in OUTPUTS}) as staged):
             report = compare(args, device, staged.path(out / "curves.png"), stop)
             table = report_table(report)
             staged.path(out / "comparison.json").write_text(json.dumps(report, indent=2, default=str))
             staged.path(out / "comparison.md").write_text(table)
-    except FolderInUse as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except TerrainSpecError as exc:
+    except (FolderInUse, TerrainSpecError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except Stopped as exc:  # at an iteration boundary, with the run's checkpoint
@@ -259,10 +256,6 @@ def _main(args, stop) -> int:
     except OSError as exc:  # a full disk
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    finally:
-        for folder in made:  # a comparison stopped or refused before its first run leaves no folder
-            if folder.is_dir() and not any(folder.iterdir()):
-                folder.rmdir()
     print(table)
     return 0
 

@@ -140,23 +140,22 @@ def _train(args: argparse.Namespace, stop) -> int:
     from slr_warp.runners import distributed as dist_mod
 
     distributed, device = dist_mod.from_environment(device)
+    from slr_warp.outputs import empty_folders_removed
+
     lock = None
-    made = [p for p in (log_dir, *log_dir.parents) if not p.exists()]  # deepest first
-    try:
-        problem = None
-        if distributed is None or distributed.is_main:  # rank 0 writes the folder
-            lock, problem = _claim(log_dir, args, None if from_weights else resumed, cfg)
-        if distributed is not None:
-            problem = distributed.from_main(problem)
-        if problem:
-            return _error(problem)
-        return _run(args, cfg, device, log_dir, resumed, distributed, stop)
-    finally:
-        if lock is not None:
-            lock.release()
-        for folder in made:  # refused or stopped before anything was written: no folder is left
-            if folder.is_dir() and not any(folder.iterdir()):
-                folder.rmdir()
+    with empty_folders_removed(log_dir):  # refused or stopped before anything was written: no folder is left
+        try:
+            problem = None
+            if distributed is None or distributed.is_main:  # rank 0 writes the folder
+                lock, problem = _claim(log_dir, args, None if from_weights else resumed, cfg)
+            if distributed is not None:
+                problem = distributed.from_main(problem)
+            if problem:
+                return _error(problem)
+            return _run(args, cfg, device, log_dir, resumed, distributed, stop)
+        finally:
+            if lock is not None:
+                lock.release()
 
 
 def _claim(log_dir: Path, args, resumed, cfg):
