@@ -36,14 +36,9 @@ def _bench_problem(pairs: tuple) -> str | None:
 
 
 def _tracks_problem(tracks: tuple) -> str | None:
-    from slr_warp.evaluation.terrain_suite import parse_track
+    from slr_warp.evaluation.terrain_suite import track_problems
 
-    for track in tracks:
-        try:
-            parse_track(track)
-        except ValueError as exc:
-            return str(exc)
-    return None
+    return next(iter(track_problems(tracks)), None)
 
 
 def _estimates_problem(estimates: dict) -> str | None:

@@ -110,15 +110,9 @@ def _velocity_problems(args: argparse.Namespace) -> list[str]:
 
 
 def _terrain_problems(args: argparse.Namespace) -> list[str]:
-    from slr_warp.evaluation.terrain_suite import parse_track
+    from slr_warp.evaluation.terrain_suite import track_problems
 
-    problems = _checkpoint_problems(args)
-    for text in args.track or ():
-        try:
-            parse_track(text)
-        except ValueError as exc:
-            problems.append(str(exc))
-    return problems
+    return _checkpoint_problems(args) + track_problems(args.track or ())
 
 
 def damaged_event_record(path: Path) -> str | None:
@@ -199,18 +193,14 @@ def video_robots(args: argparse.Namespace) -> int:
 
 
 def _track_problems(args: argparse.Namespace) -> list[str]:
-    from slr_warp.evaluation.terrain_suite import parse_track
+    from slr_warp.evaluation.terrain_suite import track_problems
 
     if not args.track:
         return []
     problems = []
     if args.terrain not in (None, "tests"):
         problems.append(f"--track lays the terrain-test tracks: leave out --terrain {args.terrain} (or give tests)")
-    for text in args.track:
-        try:
-            parse_track(text)
-        except ValueError as exc:
-            problems.append(f"--track: {exc}")
+    problems += [f"--track: {problem}" for problem in track_problems(args.track)]
     if args.robots is not None and args.robots % len(args.track):
         problems.append(f"--robots {args.robots}: the robots are shared out evenly over the {len(args.track)} "
                         "tracks, give a multiple of their number")

@@ -34,7 +34,7 @@ TRACK_KINDS = ("flat", "stairs_up", "stairs_down", "step", "slope_up", "slope_do
 
 __all__ = [
     "BOX_KINDS", "KIND_DEFAULTS", "TRACK_KINDS", "Track", "TrackSpec", "TestTerrain", "build_test_terrain", "default_suite",
-    "parse_track",
+    "parse_track", "track_problems",
 ]
 
 
@@ -147,9 +147,10 @@ KIND_DEFAULTS: dict[str, dict[str, float]] = {
     "stairs_up": {"height": 0.16}, "stairs_down": {"height": 0.16}, "step": {"height": 0.15},
     "curb": {"height": 0.15, "length": 1.0}, "slope_up": {"slope_deg": 15.0}, "slope_down": {"slope_deg": 15.0},
     "rough": {"height": 0.05, "length": 4.0},
-    "box_stairs_up": {"height": 0.16}, "box_stairs_down": {"height": 0.16}, "box_step": {"height": 0.15},
 }
-"""Options :func:`parse_track` fills in when the text leaves them out."""
+"""Options :func:`parse_track` fills in when the text leaves them out (a box kind: its heightfield
+kind's)."""
+KIND_DEFAULTS.update({box: KIND_DEFAULTS[shape] for box, shape in BOX_KINDS.items()})
 
 
 def parse_track(text: str) -> TrackSpec:
@@ -171,6 +172,17 @@ def parse_track(text: str) -> TrackSpec:
             kind_of = "an integer" if key == "step_count" else "a number"
             raise ValueError(f"--track {text!r}: {key}={value!r} must be {kind_of}") from None
     return TrackSpec(kind, **kwargs)
+
+
+def track_problems(texts: Sequence[str]) -> list[str]:
+    """Why each of the track texts cannot be read by :func:`parse_track` (empty: all can)."""
+    problems = []
+    for text in texts:
+        try:
+            parse_track(text)
+        except ValueError as exc:
+            problems.append(str(exc))
+    return problems
 
 
 def build_test_terrain(specs: Sequence[TrackSpec], *, horizontal_scale: float = 0.058, track_width: float = 2.0,
