@@ -66,9 +66,12 @@ def _umask() -> int:
     return mask
 
 
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically."""
+def write_text_atomic(path: str | Path, text: str, writer: str | None = None) -> None:
+    """Write ``text`` to ``path`` atomically; with ``writer`` (the command), note in the folder's
+    ledger that it wrote the file (so that its rerun may replace it)."""
     replace_atomically(path, lambda tmp: Path(tmp).write_text(text))
+    if writer is not None:
+        record_written({path: writer})
 
 
 def _ledger(folder: Path) -> dict[str, str]:

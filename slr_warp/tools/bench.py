@@ -110,10 +110,9 @@ def _main(argv: list[str] | None) -> int:
 def _write_json(path: str | None, results: dict) -> None:
     """The results so far, written whole (a stop leaves the last whole file)."""
     if path:
-        from slr_warp.outputs import record_written, write_text_atomic
+        from slr_warp.outputs import write_text_atomic
 
-        write_text_atomic(path, json.dumps(results, indent=2))
-        record_written({path: WRITER})
+        write_text_atomic(path, json.dumps(results, indent=2), WRITER)
 
 
 def _parse_caps(items: list[str]) -> list[tuple[int, ...]]:

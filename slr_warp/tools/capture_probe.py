@@ -163,10 +163,9 @@ def _main(argv: list[str] | None) -> int:
         out["parts"][part[0]] = result = capture_part(part, torch_device)
         print(f"{part[0]:24s} {result}", flush=True)
     if args.json:
-        from slr_warp.outputs import record_written, write_text_atomic
+        from slr_warp.outputs import write_text_atomic
 
-        write_text_atomic(args.json, json.dumps(out, indent=1))
-        record_written({args.json: WRITER})
+        write_text_atomic(args.json, json.dumps(out, indent=1), WRITER)
     return 0
 
 
