@@ -110,6 +110,13 @@ def starts_from_weights(checkpoint: dict[str, Any]) -> bool:
     return "env" not in checkpoint and checkpoint.get("iteration") == 0
 
 
+def run_differences(saved: dict, other: dict, algo: str) -> list[str]:
+    """The keys (``"key: a != b"``) in which two runs' configs (dicts, ``saved`` the older) differ
+    beyond :data:`RESUMABLE_CHANGES`; a key missing from ``saved`` counts as method ``algo``'s default."""
+    defaults = to_dict(train_config(algo))
+    return [d for d in config_differences(saved, other, defaults=defaults) if not d.startswith(RESUMABLE_CHANGES)]
+
+
 def check_compatible(checkpoint: dict[str, Any], cfg) -> None:
     """Raise CheckpointError unless ``checkpoint`` was written by a run with the same config (for a
     start from weights: the same :data:`WEIGHT_KEYS`)."""
@@ -119,10 +126,7 @@ def check_compatible(checkpoint: dict[str, Any], cfg) -> None:
         saved = json.loads(checkpoint["config"])
     except (TypeError, ValueError) as exc:
         raise CheckpointError(f"the checkpoint's saved config is not valid JSON ({exc})") from exc
-    defaults = to_dict(train_config(cfg.algo))
-    diffs = [
-        d for d in config_differences(saved, to_dict(cfg), defaults=defaults) if not d.startswith(RESUMABLE_CHANGES)
-    ]
+    diffs = run_differences(saved, to_dict(cfg), cfg.algo)
     if starts_from_weights(checkpoint):
         # the std comes with the weights
         diffs = [d for d in diffs if d.startswith(WEIGHT_KEYS) and not d.startswith("algorithm.network.init_noise_std")]

@@ -17,7 +17,7 @@ import socket
 import time
 from pathlib import Path
 
-from slr_warp.runners.checkpoint import checkpoints_by_iteration
+from slr_warp.runners.checkpoint import checkpoints_by_iteration, run_differences
 
 __all__ = ["LOCK_NAME", "FolderInUse", "RunLock", "held_run", "new_run_problem", "resume_problem"]
 
@@ -110,9 +110,6 @@ def resume_problem(checkpoint: Path, iteration: int, saved_config: str, log_dir:
     ``config`` is the resumed run's TrainConfig."""
     import json
 
-    from slr_warp.runners.checkpoint import RESUMABLE_CHANGES
-    from slr_warp.runners.config import config_differences, to_dict, train_config
-
     own = log_dir.resolve() == checkpoint.resolve().parent
     held = held_run(log_dir)
     if not own and held:
@@ -124,9 +121,7 @@ def resume_problem(checkpoint: Path, iteration: int, saved_config: str, log_dir:
             theirs = json.loads(folder_config.read_text())
         except ValueError:
             return f"{folder_config} is not readable JSON: pass a new --log-dir for {checkpoint.name}'s run"
-        defaults = to_dict(train_config(config.algo))
-        differ = [d for d in config_differences(theirs, json.loads(saved_config), defaults=defaults)
-                  if not d.startswith(RESUMABLE_CHANGES)]
+        differ = run_differences(theirs, json.loads(saved_config), config.algo)
         if differ:
             return (f"{folder_config} belongs to another run than {checkpoint.name} ({differ[0]}): pass a new "
                     "--log-dir")
