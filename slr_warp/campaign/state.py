@@ -65,7 +65,7 @@ class CampaignState:
     """
 
     def __init__(self, run_dir: RunDir, data: dict[str, Any]):
-        from slr_warp.evaluation.metrics import rename_legacy_lvte_keys
+        from slr_warp.evaluation.metrics import lvte_per_component, rename_legacy_lvte_keys
 
         problem = _shape_problem(data)
         if problem:
@@ -79,8 +79,7 @@ class CampaignState:
         for key, record in data.get("quick_eval", {}).items():  # a state written before LVTE was labelled
             record = rename_legacy_lvte_keys(record)
             if "lvte_norm" in record and "lvte_per_component" not in record:
-                norm = record["lvte_norm"]
-                record["lvte_per_component"] = None if norm is None else norm / 2.0
+                record["lvte_per_component"] = lvte_per_component(record["lvte_norm"])
             data["quick_eval"][key] = record
 
     @classmethod

@@ -60,7 +60,7 @@ def _recent(series, tag: str) -> float | None:
 
 def summarize(state: CampaignState, card: str, commit: str | None) -> dict[str, Any]:
     """The summary as a JSON-ready dict (see the module docstring of :mod:`slr_warp.campaign`)."""
-    from slr_warp.evaluation.metrics import rename_legacy_lvte_keys
+    from slr_warp.evaluation.metrics import lvte_per_component, rename_legacy_lvte_keys
 
     plan, run_dir = state.plan, state.run_dir
     series = _scalars(run_dir.train)
@@ -82,7 +82,7 @@ def summarize(state: CampaignState, card: str, commit: str | None) -> dict[str, 
             if metrics:
                 norm = metrics["lvte_norm_mean"]  # None where the range had no valid sample
                 velocity[f"{limit:g}"] = {
-                    "lvte_norm": norm, "lvte_per_component": None if norm is None else norm / 2.0,
+                    "lvte_norm": norm, "lvte_per_component": lvte_per_component(norm),
                     "avte": metrics["avte_mean"], "standing_lvte_norm": metrics.get("standing_lvte_norm"),
                     "standing_avte": metrics.get("standing_avte"), "fall_rate": metrics.get("fall_rate"),
                     "iteration": final["iteration"], "source": "final evaluation",

@@ -35,7 +35,8 @@ from torch import Tensor
 
 __all__ = [
     "TrackingErrorAccumulator", "TrackingErrors", "aggregate_seeds", "before_first_done",
-    "markdown_table", "rename_legacy_lvte_keys", "settle_mask", "squared_errors", "to_jsonable", "tracking_errors",
+    "lvte_per_component", "markdown_table", "rename_legacy_lvte_keys", "settle_mask", "squared_errors", "to_jsonable",
+    "tracking_errors",
 ]
 
 ArrayLike = Tensor | np.ndarray
@@ -119,7 +120,7 @@ class TrackingErrors:
     @property
     def lvte_per_component(self) -> float:
         """The mean over the two planar components: half the LVTE norm [m^2/s^2]."""
-        return self.lvte_norm / 2.0
+        return lvte_per_component(self.lvte_norm)
 
     @property
     def valid_samples(self) -> int:
@@ -223,7 +224,7 @@ def aggregate_seeds(
         out[f"{key}_per_seed"] = values
         if key == "lvte_norm":
             for stat in ("mean", "std", "per_seed"):
-                out[f"lvte_per_component_{stat}"] = out[f"lvte_norm_{stat}"] / 2.0
+                out[f"lvte_per_component_{stat}"] = lvte_per_component(out[f"lvte_norm_{stat}"])
     out["seed_count"] = len(per_seed)
     return to_jsonable(out)
 
@@ -277,6 +278,12 @@ def to_jsonable(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def lvte_per_component(lvte_norm):
+    """The LVTE per component of an LVTE norm (a number, or an array of them): half of it (None,
+    no valid sample, stays None)."""
+    return None if lvte_norm is None else lvte_norm / 2.0
 
 
 _LEGACY_LVTE = re.compile(r"^(standing_)?lvte(_component)?(_mean|_std|_per_seed|_per_env|_env_mean|_env_std)?$")
