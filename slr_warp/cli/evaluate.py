@@ -136,21 +136,24 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _velocity(args: argparse.Namespace, staged) -> dict:
+def _report(args: argparse.Namespace, staged, folder: Path, report: dict, table: str, title: str) -> dict:
+    """Write ``report`` as ``NAME.json`` and ``table`` as ``NAME.md`` (under ``title``) for ``folder``."""
     from slr_warp.evaluation.reporting import write_report
+
+    write_report(staged.folder(folder), args.name, report, table, title)
+    return {"table": table, "json": folder / f"{args.name}.json", "markdown": folder / f"{args.name}.md"}
+
+
+def _velocity(args: argparse.Namespace, staged) -> dict:
     from slr_warp.evaluation.velocity import TABLE_TITLE, VelocityProtocol, evaluate_velocity, velocity_table
 
     protocol = VelocityProtocol(num_envs=args.num_envs, ranges=tuple(args.ranges), seeds=tuple(args.seeds),
                                 commands_per_env=args.commands_per_env, hold_s=args.hold, settle_s=args.settle)
     report = evaluate_velocity(args.checkpoint, protocol, args.device, args.label)
-    table = velocity_table(report)
-    folder = out_dir(args, args.checkpoint[0])
-    write_report(staged.folder(folder), args.name, report, table, TABLE_TITLE)
-    return {"table": table, "json": folder / f"{args.name}.json", "markdown": folder / f"{args.name}.md"}
+    return _report(args, staged, out_dir(args, args.checkpoint[0]), report, velocity_table(report), TABLE_TITLE)
 
 
 def _terrain(args: argparse.Namespace, staged) -> dict:
-    from slr_warp.evaluation.reporting import write_report
     from slr_warp.evaluation.terrain_eval import TerrainProtocol, evaluate_terrain, terrain_table
     from slr_warp.evaluation.terrain_suite import parse_track
 
@@ -158,10 +161,7 @@ def _terrain(args: argparse.Namespace, staged) -> dict:
     protocol = TerrainProtocol(trials=args.trials, speed=args.speed, time_limit_s=args.time_limit,
                                spawn_offset=args.spawn_offset, horizontal_scale=args.horizontal_scale, seed=args.seed)
     report = evaluate_terrain(args.checkpoint, protocol, specs, args.device, args.label)
-    table = terrain_table(report)
-    folder = out_dir(args, args.checkpoint)
-    write_report(staged.folder(folder), args.name, report, table, "Terrain tests")
-    return {"table": table, "json": folder / f"{args.name}.json", "markdown": folder / f"{args.name}.md"}
+    return _report(args, staged, out_dir(args, args.checkpoint), report, terrain_table(report), "Terrain tests")
 
 
 def _latent(args: argparse.Namespace, staged) -> dict:
